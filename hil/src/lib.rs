@@ -14,6 +14,7 @@ pub mod knots;
 pub mod oracle;
 pub mod pins;
 pub mod render;
+pub mod rig;
 pub mod robot;
 pub mod scripted;
 pub mod topology;

@@ -1,0 +1,304 @@
+//! The whole HIL rig: two simulated PSMs behind their streamer protocol, mounted over the
+//! table, driving the cable world's jaws.
+//!
+//! Each PSM reports its tool pose in its own base frame (`PSMn_base`, origin at the
+//! remote centre of motion); a [`Mount`] places that frame in the world of
+//! [`crate::camera`]. Every world frame (1/60 s) the rig reads each arm's tool pose and jaw
+//! angle and commands the matching jaw of the [`World`], so whatever the host sends over
+//! the wire is what moves the cable. The host never sees the mounts: it calibrates pixels
+//! to base frames from correspondences ([`calibration_points`]), as on a real rig.
+
+use crate::cable::gripper::{JawGeometry, JawPose};
+use crate::camera::Camera;
+use crate::robot::kinematics::Pose;
+use crate::robot::link::RobotTransport;
+use crate::robot::server::ArmServer;
+use crate::world::{Arm, World, WorldError};
+use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector3};
+use std::f64::consts::PI;
+use std::time::Duration;
+
+/// Height of each arm's remote centre of motion above the table (m).
+pub const RCM_HEIGHT: f64 = 0.15;
+
+/// Where an arm's base frame sits in the world.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mount {
+    pub base_in_world: Isometry3<f64>,
+}
+
+impl Mount {
+    /// The default rig: each RCM above its arm's reach centre (x = ∓0.10 m), PSM2 turned
+    /// half a turn about z so the two arms face each other across the table (the host
+    /// must not assume equal base frames).
+    pub fn default_for(arm: Arm) -> Mount {
+        let (x, yaw) = match arm {
+            Arm::Left => (-0.10, 0.0),
+            Arm::Right => (0.10, PI),
+        };
+        Mount {
+            base_in_world: Isometry3::from_parts(
+                Translation3::new(x, 0.0, RCM_HEIGHT),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
+            ),
+        }
+    }
+
+    /// A base-frame point in the world.
+    pub fn to_world(&self, p: &Vector3<f64>) -> Point3<f64> {
+        self.base_in_world * Point3::from(*p)
+    }
+
+    /// A world point in the base frame.
+    pub fn to_base(&self, p: &Point3<f64>) -> Vector3<f64> {
+        self.base_in_world.inverse_transform_point(p).coords
+    }
+
+    /// A base-frame direction in the world.
+    pub fn direction_to_world(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        self.base_in_world.rotation * v
+    }
+}
+
+/// The tip opening (m) of a jaw angle (rad): two fingers of `finger_length` hinged at
+/// the angle, clamped to the jaw's range (a closed or over-closed jaw has no gap).
+pub fn jaw_opening(angle: f64, g: &JawGeometry) -> f64 {
+    (2.0 * g.finger_length * (0.5 * angle.max(0.0)).sin()).clamp(0.0, g.max_opening)
+}
+
+/// The world jaw pose of a tool pose: tip position, closing axis (tool x) as a yaw about
+/// z. The fingers are symmetric, so yaw is only defined mod π: the value nearest
+/// `previous_yaw` is taken, so that the world never sees a half-turn jump.
+pub fn jaw_pose(
+    mount: &Mount,
+    tool: &Pose,
+    angle: f64,
+    g: &JawGeometry,
+    previous_yaw: f64,
+) -> JawPose {
+    let tip = mount.to_world(&tool.translation);
+    let x = mount.direction_to_world(&tool.rotation.column(0).into_owned());
+    let raw = if x.x.abs() + x.y.abs() > 1e-9 {
+        x.y.atan2(x.x)
+    } else {
+        previous_yaw
+    };
+    let k = ((previous_yaw - raw) / PI).round();
+    JawPose {
+        position: tip,
+        yaw: raw + k * PI,
+        opening: jaw_opening(angle, g),
+    }
+}
+
+/// Pixel ↔ base-frame correspondences on the table plane for `arm`: the points a
+/// calibration routine would touch with the tool tip, on a `n × n` grid spanning the
+/// middle of the image (`margin` px from each border).
+pub fn calibration_points(
+    mount: &Mount,
+    camera: &Camera,
+    n: usize,
+    margin: f64,
+) -> Vec<(Point2<f64>, Vector3<f64>)> {
+    let (w, h) = (
+        f64::from(camera.intrinsics.width),
+        f64::from(camera.intrinsics.height),
+    );
+    let n = n.max(2);
+    let mut out = Vec::with_capacity(n * n);
+    for i in 0..n {
+        for j in 0..n {
+            let u = margin + (w - 2.0 * margin) * i as f64 / (n - 1) as f64;
+            let v = margin + (h - 2.0 * margin) * j as f64 / (n - 1) as f64;
+            let px = Point2::new(u, v);
+            if let Some(p) = camera.unproject_to_plane(&px, 0.0) {
+                out.push((px, mount.to_base(&p)));
+            }
+        }
+    }
+    out
+}
+
+/// Two simulated arms, their mounts, and the cable world they move.
+pub struct Rig<T: RobotTransport> {
+    world: World,
+    arms: [ArmServer<T>; 2],
+    mounts: [Mount; 2],
+    /// Simulated time the world has been stepped to.
+    world_time: Duration,
+    frame: Duration,
+    yaw: [f64; 2],
+    /// Jaw events of every world frame since the last [`Rig::take_events`].
+    events: RigEvents,
+}
+
+/// What happened to the jaws since the events were last taken (the referee's input).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct RigEvents {
+    /// The jaws' bodies overlapped (failure A).
+    pub jaw_collision: bool,
+    /// A tip was driven below the table (failure A).
+    pub into_table: [bool; 2],
+    /// Most separate strands held at once, per arm (more than one: failure A).
+    pub max_strands_held: [usize; 2],
+    /// A command was outside the arm's reach and was clamped.
+    pub out_of_reach: [bool; 2],
+}
+
+impl<T: RobotTransport> Rig<T> {
+    /// `arms[0]` is the left arm (PSM1), `arms[1]` the right (PSM2).
+    pub fn new(world: World, arms: [ArmServer<T>; 2], mounts: [Mount; 2]) -> Self {
+        let frame = Duration::from_secs_f64(world.params().frame_dt);
+        let yaw = [
+            world.jaw(Arm::Left).pose().yaw,
+            world.jaw(Arm::Right).pose().yaw,
+        ];
+        Self {
+            world,
+            arms,
+            mounts,
+            world_time: Duration::ZERO,
+            frame,
+            yaw,
+            events: RigEvents::default(),
+        }
+    }
+
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    pub fn mount(&self, arm: Arm) -> &Mount {
+        &self.mounts[index(arm)]
+    }
+
+    pub fn arm(&self, arm: Arm) -> &ArmServer<T> {
+        &self.arms[index(arm)]
+    }
+
+    /// Steps both arms to `now` (they handle what the host sent and publish state), then
+    /// the world by whole frames up to `now`, each jaw following its arm's tool.
+    pub fn step(&mut self, now: Duration) -> Result<(), WorldError> {
+        for a in &mut self.arms {
+            a.step(now);
+        }
+        while self.world_time + self.frame <= now {
+            self.world_time += self.frame;
+            self.couple_jaws()?;
+            self.world.step(self.frame.as_secs_f64())?;
+            self.note_events();
+        }
+        Ok(())
+    }
+
+    /// Lets the cable settle with the jaws where they are (no arm time passes).
+    pub fn settle(&mut self, seconds: f64) -> Result<(), WorldError> {
+        self.world.step(seconds)
+    }
+
+    fn couple_jaws(&mut self) -> Result<(), WorldError> {
+        let g = self.world.params().jaw;
+        for arm in Arm::BOTH {
+            let i = index(arm);
+            let psm = self.arms[i].psm();
+            let pose = jaw_pose(
+                &self.mounts[i],
+                &psm.tool_pose(),
+                psm.jaw(),
+                &g,
+                self.yaw[i],
+            );
+            self.yaw[i] = pose.yaw;
+            self.world.command_jaw(arm, pose)?;
+        }
+        Ok(())
+    }
+
+    fn note_events(&mut self) {
+        for arm in Arm::BOTH {
+            let (i, e) = (index(arm), self.world.events(arm));
+            self.events.jaw_collision |= e.jaw_collision;
+            self.events.into_table[i] |= e.into_table;
+            self.events.out_of_reach[i] |= e.out_of_reach;
+            self.events.max_strands_held[i] = self.events.max_strands_held[i].max(e.strands_held);
+        }
+    }
+
+    /// The jaw events accumulated since the last call, and a fresh start.
+    pub fn take_events(&mut self) -> RigEvents {
+        std::mem::take(&mut self.events)
+    }
+}
+
+fn index(arm: Arm) -> usize {
+    match arm {
+        Arm::Left => 0,
+        Arm::Right => 1,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::kinematics::forward;
+
+    #[test]
+    fn mounts_round_trip_and_face_each_other() {
+        let (l, r) = (
+            Mount::default_for(Arm::Left),
+            Mount::default_for(Arm::Right),
+        );
+        let p = Point3::new(0.03, -0.02, 0.0);
+        for m in [l, r] {
+            let back = m.to_world(&m.to_base(&p));
+            assert!((back - p).norm() < 1e-12);
+        }
+        // The same world point has mirrored x, y in the two base frames.
+        let (bl, br) = (l.to_base(&p), r.to_base(&p));
+        assert!((bl.x - 0.13).abs() < 1e-12 && (br.x - 0.07).abs() < 1e-12);
+        assert!((bl.y + 0.02).abs() < 1e-12 && (br.y - 0.02).abs() < 1e-12);
+        assert!((bl.z + RCM_HEIGHT).abs() < 1e-12);
+    }
+
+    #[test]
+    fn jaw_opening_follows_the_angle_and_is_clamped() {
+        let g = JawGeometry::default();
+        assert_eq!(jaw_opening(-0.1, &g), 0.0);
+        let half = jaw_opening(0.5, &g);
+        assert!((half - 2.0 * g.finger_length * 0.25f64.sin()).abs() < 1e-12);
+        assert_eq!(jaw_opening(3.0, &g), g.max_opening);
+    }
+
+    #[test]
+    fn jaw_yaw_is_the_tool_x_axis_and_never_jumps_half_a_turn() {
+        let g = JawGeometry::default();
+        let m = Mount::default_for(Arm::Right);
+        // Home joints: shaft straight down; the tool x axis in the world gives the yaw.
+        let tool = forward(&[0.0, 0.0, 0.12, 0.3, 0.0, 0.0]);
+        let pose = jaw_pose(&m, &tool, 0.0, &g, 0.0);
+        let x = m.direction_to_world(&tool.rotation.column(0).into_owned());
+        let d = (pose.yaw - x.y.atan2(x.x)) / PI;
+        assert!((d - d.round()).abs() < 1e-9, "yaw is the tool x axis mod π");
+        assert!(
+            pose.yaw.abs() <= PI / 2.0 + 1e-9,
+            "nearest to the previous yaw 0"
+        );
+        let near_pi = jaw_pose(&m, &tool, 0.0, &g, PI);
+        assert!((near_pi.yaw - PI).abs() <= PI / 2.0 + 1e-9);
+        assert!((pose.position.z - (RCM_HEIGHT - 0.12)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn calibration_points_lie_on_the_table_and_project_back() {
+        let cam = Camera::overhead(640, 480);
+        let m = Mount::default_for(Arm::Left);
+        let pts = calibration_points(&m, &cam, 4, 40.0);
+        assert_eq!(pts.len(), 16);
+        for (px, base) in pts {
+            let w = m.to_world(&base);
+            assert!(w.z.abs() < 1e-12);
+            let (back, _) = cam.project(&w).unwrap();
+            assert!((back - px).norm() < 1e-9);
+        }
+    }
+}
