@@ -13,6 +13,7 @@ pub mod invariant;
 pub mod knots;
 pub mod oracle;
 pub mod pins;
+pub mod referee;
 pub mod render;
 pub mod rig;
 pub mod robot;
