@@ -185,12 +185,13 @@ mod tests {
         let cam = Camera::overhead(640, 480);
         for k in Tier::new(1).unwrap().classes() {
             let mut reduced = 0;
-            for seed in 0..4 {
+            for seed in 0..6 {
                 let mut w = World::generate(1, Some(*k), seed).unwrap();
                 let o = oracle_node_deletion_trial(&mut w, &cam).unwrap().unwrap();
                 reduced += usize::from(o.reduced());
             }
-            assert!(reduced >= 3, "{k}: {reduced}/4");
+            // "In most seeds" (issue 3): a clear majority of 6.
+            assert!(reduced >= 4, "{k}: {reduced}/6");
         }
     }
 }

@@ -172,7 +172,20 @@ impl World {
     /// A world with the cable at `points` (exactly `params.cable.nodes`), jaws at home.
     pub fn with_cable(params: WorldParams, points: &[Point3<f64>]) -> Result<Self, WorldError> {
         let cable = Cable::new(params.cable, params.walls, points)?;
-        Ok(Self {
+        Ok(Self::around(params, cable, points.len()))
+    }
+
+    /// A world around the long working piece a knot is tied in (any node count ≥ 3).
+    pub(crate) fn for_dressing(
+        params: WorldParams,
+        points: &[Point3<f64>],
+    ) -> Result<Self, WorldError> {
+        let cable = Cable::build(params.cable, params.walls, points)?;
+        Ok(Self::around(params, cable, points.len()))
+    }
+
+    fn around(params: WorldParams, cable: Cable, nodes: usize) -> Self {
+        Self {
             params,
             cable,
             jaws: [
@@ -184,8 +197,8 @@ impl World {
             knots: Vec::new(),
             tier: None,
             colliders: Vec::with_capacity(4),
-            pins: vec![None; points.len()],
-        })
+            pins: vec![None; nodes],
+        }
     }
 
     /// A seeded, relaxed scene of `tier` (1..=5), optionally of one class (which the tier

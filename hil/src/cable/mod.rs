@@ -136,6 +136,19 @@ impl Cable {
         if !(60..=150).contains(&params.nodes) {
             return Err(CableError::NodeCount(params.nodes));
         }
+        Self::build(params, walls, points)
+    }
+
+    /// [`Cable::new`] without the 60–150 node bound: the longer working piece a knot is
+    /// tied and pulled tight in before it is cut to the cable's length (`knots::dress`).
+    pub(crate) fn build(
+        params: CableParams,
+        walls: BoxWalls,
+        points: &[Point3<f64>],
+    ) -> Result<Self, CableError> {
+        if params.nodes < 3 {
+            return Err(CableError::NodeCount(params.nodes));
+        }
         for (name, value) in [
             ("length", params.length),
             ("radius", params.radius),

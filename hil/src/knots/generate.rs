@@ -1,14 +1,17 @@
-//! Ties a tier's knots into the cable: template → tails → resampled nodes → random pose
-//! near w_c → relaxation in the physics (contact radius inflated from the template's to
-//! the cable's, then settling) → checks (no self-penetration, knot type kept, enough
-//! crossings, both endpoints visible in the image). A failed check retries with the
-//! next draw of the same seeded stream; all of it is a pure function of the seed.
+//! Ties a tier's knots into the cable: template → working piece → pulled tight and cut
+//! to the cable around the knot (`dress.rs`) → random pose near w_c → settling → checks
+//! (no self-penetration, knot type kept, enough crossings, both endpoints visible in the
+//! image). A failed check retries with the next draw of the same seeded stream; all of
+//! it is a pure function of the seed.
 
+use super::dress;
 use super::templates::{Template, TemplateError, series, template};
 use super::{KnotClass, Tier, TierError};
 use crate::camera::Camera;
 use crate::invariant;
-use crate::topology::{CrossingGraph, Projection, endpoint_covered};
+#[cfg(test)]
+use crate::topology::CrossingGraph;
+use crate::topology::{Projection, endpoint_covered, raw_crossings};
 use crate::world::{World, WorldError, WorldParams};
 use nalgebra::{Point3, Rotation3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -32,9 +35,6 @@ const DRESS_DAMPING: f64 = 30.0;
 const DRESS_ITERATIONS: usize = 8;
 /// How fast the dressing draws each end out (m/s).
 const PULL_SPEED: f64 = 0.05;
-/// End-segment strain the dressing pulls to, loose (tightness 0) to tight (1).
-const TENSION_LOOSE: f64 = 0.003;
-const TENSION_TIGHT: f64 = 0.02;
 const ATTEMPTS: usize = 6;
 
 /// One draw of a scene's random parameters.
@@ -45,6 +45,10 @@ pub struct Draw {
     pub handed: Vec<f64>,
     pub yaw: f64,
     pub offset: (f64, f64),
+    /// Where the cable is cut around the tied knot: 0 = shortest tail A … 1 = longest.
+    pub cut: f64,
+    /// Which end is drawn faster while the knot is pulled tight (−1 … 1: A … B).
+    pub pull: f64,
 }
 
 fn draw(tier: Tier, knot: Option<KnotClass>, rng: &mut ChaCha8Rng) -> Draw {
@@ -63,12 +67,16 @@ fn draw(tier: Tier, knot: Option<KnotClass>, rng: &mut ChaCha8Rng) -> Draw {
         rng.random_range(-0.01..=0.01),
         rng.random_range(-0.01..=0.01),
     );
+    let cut = rng.random_range(0.0..=1.0);
+    let pull = rng.random_range(-1.0..=1.0);
     Draw {
         knots,
         tightness,
         handed,
         yaw,
         offset,
+        cut,
+        pull,
     }
 }
 
@@ -139,7 +147,7 @@ pub fn initial_curve(
     Ok((nodes, rt))
 }
 
-fn core_of(
+pub(super) fn core_of(
     knots: &[KnotClass],
     handed: &[f64],
     rt: f64,
@@ -156,13 +164,8 @@ fn core_of(
     Ok(out)
 }
 
-/// End-segment strain the dressing pulls to for `tightness` ∈ [0, 1].
-pub fn tension(tightness: f64) -> f64 {
-    TENSION_LOOSE + (TENSION_TIGHT - TENSION_LOOSE) * tightness.clamp(0.0, 1.0)
-}
-
 /// From z_end at f = 0 to the table height at f = 1, smoothly over the tail's first part.
-fn blend(z_end: f64, z_table: f64, f: f64) -> f64 {
+pub(super) fn blend(z_end: f64, z_table: f64, f: f64) -> f64 {
     let t = (f * 4.0).min(1.0);
     z_end + (z_table - z_end) * t * t * (3.0 - 2.0 * t)
 }
@@ -172,7 +175,7 @@ pub(crate) fn arclength(p: &[Point3<f64>]) -> f64 {
 }
 
 /// `n` points at equal arclength along the polyline.
-fn resample(path: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
+pub(super) fn resample(path: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
     let total = arclength(path);
     let mut out = Vec::with_capacity(n);
     let mut seg = 0;
@@ -190,7 +193,9 @@ fn resample(path: &[Point3<f64>], n: usize) -> Vec<Point3<f64>> {
     out
 }
 
-/// Dresses a freshly built knot the way one dresses a real one, with the jaws at home:
+/// The first dressing (inflating a compact template, `initial_curve`), no longer used
+/// by [`generate`]: it loses the knot of the triple overhand, square, granny and
+/// stevedore while inflating (issue-3 notes). Dresses a freshly built knot with the jaws at home:
 /// 1. inflate: the contact radius grows from `rt` to the cable's while both ends are
 ///    pinned and drawn outwards along their tails until the end segments carry the
 ///    strain of `tension` (0.3 % loose … 2 % tight, i.e. 0.3–2 N); bending is 100× softer,
@@ -268,11 +273,9 @@ pub fn check(world: &World, expected_det: i128, min_crossings: usize) -> Option<
             "knot changed in relaxation (determinant {expected_det} → {det})"
         ));
     }
-    let graph = CrossingGraph::of(&proj);
-    let crossings: usize = graph
-        .crossings()
-        .map(|v| v.passages.len() * (v.passages.len() - 1) / 2)
-        .sum();
+    // Crossings of the projected centre line, each pair of strands once (the crossing
+    // graph would merge two crossings closer than a cable diameter into one vertex).
+    let crossings = raw_crossings(&proj).len();
     if crossings < min_crossings {
         return Some(format!("{crossings} crossings, fewer than {min_crossings}"));
     }
@@ -329,20 +332,20 @@ pub(crate) fn generate(
             .map(|k| k.name())
             .collect::<Vec<_>>()
             .join("+");
-        let (nodes, rt) = initial_curve(params, &d)?;
-        let det = template_det(&nodes, params.cable.radius);
         let min: usize = d.knots.iter().map(|k| k.min_crossings()).sum();
-        // Dress with the ends drawn out to the draw's tension (a tight, realistic knot);
-        // if that changes the knot (it does for the five-crossing knots during inflation,
-        // issue-3 note), dress again with the ends held where the template put them.
-        for pull in [tension(d.tightness), 0.0] {
-            let mut world = World::with_cable(*params, &nodes)?;
-            world.knots = d.knots.clone();
-            world.tier = Some(tier);
-            relax(&mut world, rt, pull)?;
-            match check(&world, det, min) {
-                None => return Ok(world),
-                Some(w) => why = w,
+        let piece = dress::working_piece(params, &d)?;
+        let det = template_det(&piece, params.cable.radius);
+        match dress::tie(params, &d, &piece, d.tightness)? {
+            Err(w) => why = w,
+            Ok((cut, nodes)) => {
+                let mut world = World::with_cable(cut, &nodes)?;
+                world.knots = d.knots.clone();
+                world.tier = Some(tier);
+                dress::settle(&mut world)?;
+                match check(&world, det, min) {
+                    None => return Ok(world),
+                    Some(w) => why = w,
+                }
             }
         }
     }
@@ -381,6 +384,8 @@ mod tests {
                 handed: vec![1.0],
                 yaw: 0.4,
                 offset: (0.0, 0.0),
+                cut: 0.5,
+                pull: 0.0,
             };
             // Measured at the cable's radius, before fitting: the template geometry itself.
             let core = match core_of(&d.knots, &d.handed, params.cable.radius) {
@@ -403,27 +408,31 @@ mod tests {
     #[test]
     fn dressed_knots_hold_their_crossings_without_penetration_and_show_both_ends() {
         let cam = Camera::overhead(640, 480);
-        // The classes that dress today (issue-3 note: the others fail in inflation).
-        let dressed = [
-            (1, KnotClass::Overhand),
-            (1, KnotClass::FigureEight),
-            (4, KnotClass::DoubleOverhand),
+        // One seed per tier's class (gen_rate measures the rates over many seeds).
+        let dressed: [(u8, &[KnotClass]); 6] = [
+            (1, &[KnotClass::Overhand]),
+            (1, &[KnotClass::FigureEight]),
+            (2, &[KnotClass::Overhand, KnotClass::Overhand]),
+            (4, &[KnotClass::DoubleOverhand]),
+            (4, &[KnotClass::Square]),
+            (5, &[KnotClass::Stevedore]),
         ];
-        for (tier, k) in &dressed {
-            for seed in 0..2 {
-                let w = World::generate(*tier, Some(*k), seed).unwrap();
-                assert!(w.cable().clearance() >= 0.9, "{k} {seed}");
-                let proj = Projection::new(w.cable_points(), w.cable_radius(), &cam).unwrap();
-                let g = CrossingGraph::of(&proj);
-                assert!(g.crossing_count() >= k.min_crossings(), "{k} {seed}");
-                assert_eq!(
-                    invariant::of_projection(&proj).determinant(),
-                    expected_det(*k)
-                );
-                let skip = w.params().cable.skip_neighbours;
-                assert!(!endpoint_covered(&proj, 0, skip) && !endpoint_covered(&proj, 100, skip));
-                assert_eq!(w.knots(), [*k]);
-            }
+        for (tier, knots) in dressed {
+            let w = World::generate(tier, Some(knots[0]), 0).unwrap();
+            assert_eq!(w.knots(), knots);
+            assert!(w.cable().clearance() >= 0.9, "{knots:?}");
+            let proj = Projection::new(w.cable_points(), w.cable_radius(), &cam).unwrap();
+            let min: usize = knots.iter().map(|k| k.min_crossings()).sum();
+            assert!(raw_crossings(&proj).len() >= min, "{knots:?}");
+            let det: i128 = knots.iter().map(|k| expected_det(*k)).product();
+            assert_eq!(invariant::of_projection(&proj).determinant(), det);
+            let skip = w.params().cable.skip_neighbours;
+            let last = w.cable_points().len() - 1;
+            assert!(!endpoint_covered(&proj, 0, skip) && !endpoint_covered(&proj, last, skip));
+            // The cable is the paper's 15 cm unless the tight knot(s) need more.
+            let l = w.params().cable.length;
+            assert!((0.1499..=0.2236).contains(&l), "{l}");
+            assert_eq!(w.params().cable.nodes, w.cable_points().len());
         }
     }
 

@@ -1,6 +1,7 @@
 //! Knot classes of the paper's experiments and its five difficulty tiers (Sec. V-B),
 //! with seeded generators that tie them into the simulated cable.
 
+mod dress;
 mod generate;
 mod templates;
 mod tiers;

@@ -1,0 +1,261 @@
+//! Dressing a knot the way one ties one by hand: tie it loosely at the cable's full
+//! radius in a longer working piece, pull both ends until the knot jams at the draw's
+//! tension, then cut the piece to the cable's length around the knot.
+//!
+//! Why not inflate a compact template (`generate::relax`): a template short enough for
+//! the 0.15 m cable has strands far closer than 2r, and while the contact radius grows
+//! the strands of the larger knots pass through each other (the issue-3 note: triple
+//! overhand, square, granny and stevedore never kept their knot). Here the contact radius
+//! is the cable's from the first step, so a strand can only slide, never tunnel, and the
+//! tightness comes from the pull, as with a real cable.
+
+use super::Draw;
+use super::generate::{arclength, blend, core_of, resample};
+use crate::cable::BoxWalls;
+use crate::camera::Camera;
+use crate::topology::{Projection, raw_crossings};
+use crate::world::{World, WorldError, WorldParams};
+use nalgebra::{Point3, Rotation3, Vector3};
+
+/// Template radius as a multiple of the cable's: a little clearance at every crossing.
+const TEMPLATE_SCALE: f64 = 1.05;
+/// Straight lead either side of the template in the working piece (m).
+const LEAD: f64 = 0.02;
+/// Shortest tail either side of the knot after the cut (m): a jaw must grasp an end.
+pub(super) const TAIL_MIN: f64 = 0.014;
+/// How fast each end is drawn out (m/s) and for how long at most (s).
+const PULL_SPEED: f64 = 0.08;
+const PULL_MAX_S: f64 = 5.0;
+/// The pull stops when the knot's span along the cable (first to last crossing) is this
+/// fraction of what the cut cable can hold with both tails, loose (tightness 0) to tight
+/// (1), or when any segment is strained by `STRAIN_CAP` (the knot has jammed).
+const TARGET_LOOSE: f64 = 0.95;
+const TARGET_TIGHT: f64 = 0.6;
+const STRAIN_CAP: f64 = 0.15;
+/// Bending softened this much, damping (1/s) and iterations while pulling: the rope must
+/// slide through itself rather than spring loops open.
+const SOFTEN: f64 = 30.0;
+const DRESS_DAMPING: f64 = 20.0;
+const DRESS_ITERATIONS: usize = 8;
+/// Seconds to restore the cable's own bending and friction with the ends still held,
+/// then to settle free after the cut.
+const ANNEAL_S: f64 = 0.4;
+const SETTLE_S: f64 = 1.0;
+
+/// The working piece: template at `TEMPLATE_SCALE`·r, straight leads, equal segments of
+/// the cable's rest length (so any window of it is a valid cable).
+pub(super) fn working_piece(
+    params: &WorldParams,
+    draw: &Draw,
+) -> Result<Vec<Point3<f64>>, super::TemplateError> {
+    let c = &params.cable;
+    let mut core = core_of(&draw.knots, &draw.handed, TEMPLATE_SCALE * c.radius)?;
+    let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    for p in &mut core {
+        p.z += c.radius - zmin;
+    }
+    let (first, last) = (core[0], *core.last().expect("non-empty core"));
+    let steps = 32;
+    let mut path = Vec::with_capacity(core.len() + 2 * steps);
+    for k in (1..=steps).rev() {
+        let f = k as f64 / steps as f64;
+        path.push(Point3::new(
+            first.x - LEAD * f,
+            first.y,
+            blend(first.z, c.radius, f),
+        ));
+    }
+    path.extend_from_slice(&core);
+    for k in 1..=steps {
+        let f = k as f64 / steps as f64;
+        path.push(Point3::new(
+            last.x + LEAD * f,
+            last.y,
+            blend(last.z, c.radius, f),
+        ));
+    }
+    let l0 = c.length / (c.nodes - 1) as f64;
+    let n = (arclength(&path) / l0).round() as usize + 1;
+    Ok(resample(&path, n))
+}
+
+/// Parameters of the working piece's world: same cable per metre, walls out of the way.
+fn piece_params(params: &WorldParams, nodes: usize) -> WorldParams {
+    let mut p = with_nodes(params, nodes);
+    p.walls = BoxWalls {
+        half_x: 10.0,
+        half_y: 10.0,
+    };
+    p
+}
+
+/// Ties `draw` into the working piece `piece`, pulls it to end-segment strain `tension`,
+/// and returns the cable's nodes cut around the knot (tails split by `cut` ∈ [0, 1]),
+/// posed by the draw's yaw and offset. `Ok(Err(why))` when the knot does not fit.
+pub(super) fn tie(
+    params: &WorldParams,
+    draw: &Draw,
+    piece: &[Point3<f64>],
+    tightness: f64,
+) -> Result<Result<Cut, String>, WorldError> {
+    let n = piece.len();
+    let mut world = World::for_dressing(piece_params(params, n), piece)?;
+    let base = world.cable().params;
+    let frame = world.params().frame_dt;
+    let ends = [(0usize, 1usize), (n - 1, n - 2)];
+    let mut pins = ends.map(|(e, _)| piece[e]);
+    let dirs = ends.map(|(e, inner)| {
+        let d = piece[e] - piece[inner];
+        Vector3::new(d.x, d.y, 0.0).normalize()
+    });
+    {
+        let c = world.cable_mut();
+        c.params.bend_compliance = base.bend_compliance * SOFTEN;
+        c.params.damping = DRESS_DAMPING;
+        c.params.mu_self = 0.0;
+        c.params.mu_table = 0.0;
+        c.params.iterations = DRESS_ITERATIONS;
+    }
+    let rest = world.cable().segment_length();
+    let camera = Camera::overhead(640, 480);
+    // Each knot may take the default cable's budget; never more than 150 nodes hold.
+    let budget = knot_budget(params) as f64;
+    let most = (MAX_NODES - 1 - 2 * tail_nodes(params) - 2) as f64;
+    let target = (budget * draw.knots.len() as f64).min(most)
+        * (TARGET_LOOSE + (TARGET_TIGHT - TARGET_LOOSE) * tightness);
+    let mut pulling = [true; 2];
+    let bias = draw.pull.clamp(-1.0, 1.0);
+    let speeds = [
+        PULL_SPEED * (1.0 - 0.5 * bias.max(0.0)),
+        PULL_SPEED * (1.0 + 0.5 * bias.min(0.0)),
+    ];
+    let mut frames = 0;
+    while pulling.iter().any(|p| *p) {
+        frames += 1;
+        if frames > (PULL_MAX_S / frame).round() as usize {
+            break;
+        }
+        if frames % 3 == 0 {
+            let p = world.cable_points();
+            let span = Projection::new(p, params.cable.radius, &camera)
+                .and_then(|q| knot_span(&q))
+                .map_or(0.0, |(lo, hi)| hi - lo);
+            if span <= target || world.cable().max_strain() > STRAIN_CAP {
+                break;
+            }
+            for (j, (e, inner)) in ends.iter().enumerate() {
+                let strain = ((p[*e] - p[*inner]).norm() - rest) / rest;
+                pulling[j] &= strain < STRAIN_CAP;
+            }
+        }
+        for (j, (e, _)) in ends.iter().enumerate() {
+            if pulling[j] {
+                pins[j] += dirs[j] * (speeds[j] * frame);
+            }
+            world.pin_node(*e, Some(pins[j]));
+        }
+        world.step(frame)?;
+    }
+    let anneal = (ANNEAL_S / frame).round() as usize;
+    for k in 1..=anneal {
+        let f = k as f64 / anneal as f64;
+        let c = world.cable_mut();
+        c.params.bend_compliance = base.bend_compliance * SOFTEN.powf(1.0 - f);
+        c.params.damping = base.damping + (DRESS_DAMPING - base.damping) * (1.0 - f);
+        c.params.mu_self = base.mu_self * f;
+        c.params.mu_table = base.mu_table * f;
+        world.step(frame)?;
+    }
+    Ok(cut(params, draw, world.cable_points()))
+}
+
+/// The most nodes a cable may have (the issue's 60–150).
+const MAX_NODES: usize = 150;
+
+/// The cut: the cable's parameters (its length grown past the default only when the
+/// tight knot does not fit it, see `cut_params`) and its nodes.
+pub(super) type Cut = (WorldParams, Vec<Point3<f64>>);
+
+/// `params` with a cable of `nodes` nodes of the same segment length and mass per metre.
+fn with_nodes(params: &WorldParams, nodes: usize) -> WorldParams {
+    let mut p = *params;
+    let segments = (params.cable.nodes - 1) as f64;
+    p.cable.length = params.cable.length / segments * (nodes - 1) as f64;
+    p.cable.mass = params.cable.mass / segments * (nodes - 1) as f64;
+    p.cable.nodes = nodes;
+    p
+}
+
+/// The window of consecutive nodes of `piece` that holds every crossing with at least
+/// `TAIL_MIN` of tail either side, posed about w_c. The cable keeps the default length
+/// if the knot fits it; else it is lengthened (same 1.5 mm segments) as far as the
+/// 150-node bound allows, because a 5 mm cable that does not squash cannot hold two
+/// knots or a square knot in 15 cm (the paper's cable is an elastic hair tie).
+fn cut(params: &WorldParams, draw: &Draw, piece: &[Point3<f64>]) -> Result<Cut, String> {
+    let camera = Camera::overhead(640, 480);
+    let Some(proj) = Projection::new(piece, params.cable.radius, &camera) else {
+        return Err("working piece behind the camera".into());
+    };
+    let Some((lo, hi)) = knot_span(&proj) else {
+        return Err("no crossings left after pulling".into());
+    };
+    let l0 = params.cable.length / (params.cable.nodes - 1) as f64;
+    let tail = tail_nodes(params);
+    let (lo, hi) = (lo.floor() as usize, hi.ceil() as usize + 1);
+    let span = hi - lo;
+    let big_n = (span + 2 * tail + 1).max(params.cable.nodes);
+    if big_n > MAX_NODES {
+        return Err(format!(
+            "tight knot spans {:.0} mm of cable; with both tails it needs {:.0} mm, more than {MAX_NODES} nodes ({:.0} mm)",
+            1e3 * span as f64 * l0,
+            1e3 * (big_n - 1) as f64 * l0,
+            1e3 * (MAX_NODES - 1) as f64 * l0
+        ));
+    }
+    // Window start s: s ≤ lo − tail and s + N − 1 ≥ hi + tail, inside the piece.
+    let s_max = lo
+        .checked_sub(tail)
+        .ok_or("tail A too short in the working piece")?;
+    let s_min = (hi + tail).saturating_sub(big_n - 1);
+    let s_max = s_max.min(piece.len().saturating_sub(big_n));
+    if s_min > s_max {
+        return Err("tails too short in the working piece".into());
+    }
+    let s = s_min + ((s_max - s_min) as f64 * draw.cut.clamp(0.0, 1.0)).round() as usize;
+    let window = &piece[s..s + big_n];
+    let knot = &piece[lo..hi];
+    let centroid = knot.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / knot.len() as f64;
+    let rot = Rotation3::from_axis_angle(&Vector3::z_axis(), draw.yaw);
+    let nodes = window
+        .iter()
+        .map(|p| {
+            let q = rot * Vector3::new(p.x - centroid.x, p.y - centroid.y, 0.0);
+            Point3::new(q.x + draw.offset.0, q.y + draw.offset.1, p.z)
+        })
+        .collect();
+    Ok((with_nodes(params, big_n), nodes))
+}
+
+/// First and last cable position (node units) of any crossing of the projection.
+fn knot_span(proj: &Projection) -> Option<(f64, f64)> {
+    let raw = raw_crossings(proj);
+    let lo = raw.iter().map(|c| c.a).fold(f64::INFINITY, f64::min);
+    let hi = raw.iter().map(|c| c.b).fold(f64::NEG_INFINITY, f64::max);
+    (!raw.is_empty()).then_some((lo, hi))
+}
+
+/// Segments of the shortest tail.
+fn tail_nodes(params: &WorldParams) -> usize {
+    let l0 = params.cable.length / (params.cable.nodes - 1) as f64;
+    (TAIL_MIN / l0).ceil() as usize
+}
+
+/// Segments of cable between the first and last crossing that the cut cable can hold.
+fn knot_budget(params: &WorldParams) -> usize {
+    params.cable.nodes - 1 - 2 * tail_nodes(params) - 2
+}
+
+/// Lets the cut cable come to rest with its ends free.
+pub(super) fn settle(world: &mut World) -> Result<(), WorldError> {
+    world.step(SETTLE_S)
+}
