@@ -28,23 +28,60 @@ fn lattice(seed: u64, x: i64, y: i64) -> u64 {
 /// Uniform in [0, 1) from a lattice point.
 #[inline(always)]
 fn unit(seed: u64, x: i64, y: i64) -> f32 {
-    (lattice(seed, x, y) >> 40) as f32 / (1u64 << 24) as f32
+    // Through u32: the value is < 2^24 either way, and u64 → f32 is slow on x86-64.
+    (lattice(seed, x, y) >> 40) as u32 as f32 / (1u64 << 24) as f32
 }
 
-/// Smoothly interpolated value noise in [0, 1) with lattice spacing `cell` (in samples).
-fn value_noise(seed: u64, x: f32, y: f32, cell: f32) -> f32 {
-    let (fx, fy) = (x / cell, y / cell);
-    let (ix, iy) = (fx.floor(), fy.floor());
-    let (tx, ty) = (fx - ix, fy - iy);
-    let (sx, sy) = (tx * tx * (3.0 - 2.0 * tx), ty * ty * (3.0 - 2.0 * ty));
-    let (ix, iy) = (ix as i64, iy as i64);
-    let a = unit(seed, ix, iy);
-    let b = unit(seed, ix + 1, iy);
-    let c = unit(seed, ix, iy + 1);
-    let d = unit(seed, ix + 1, iy + 1);
-    let top = a + (b - a) * sx;
-    let bot = c + (d - c) * sx;
-    top + (bot - top) * sy
+/// Value noise with lattice spacing `cell` (in samples) over a `w`×`h` grid of samples:
+/// the lattice values are hashed once per lattice point, and the cell index and
+/// smoothstep weight once per column and per row, instead of four hashes per sample.
+struct ValueNoise {
+    /// Lattice values, row-major, `gw` per row.
+    lattice: Vec<f32>,
+    gw: usize,
+    /// Per column: lattice x index and smoothstep weight; per row: the same for y.
+    cols: Vec<(usize, f32)>,
+    rows: Vec<(usize, f32)>,
+}
+
+impl ValueNoise {
+    fn new(seed: u64, w: usize, h: usize, cell: f32) -> Self {
+        let axis = |n: usize| -> Vec<(usize, f32)> {
+            (0..n)
+                .map(|i| {
+                    let f = i as f32 / cell;
+                    let fi = f.floor();
+                    let t = f - fi;
+                    (fi as usize, t * t * (3.0 - 2.0 * t))
+                })
+                .collect()
+        };
+        let (cols, rows) = (axis(w), axis(h));
+        let gw = cols.last().map_or(0, |c| c.0) + 2;
+        let gh = rows.last().map_or(0, |r| r.0) + 2;
+        let lattice = (0..gh)
+            .flat_map(|y| (0..gw).map(move |x| unit(seed, x as i64, y as i64)))
+            .collect();
+        Self {
+            lattice,
+            gw,
+            cols,
+            rows,
+        }
+    }
+
+    /// Smoothly interpolated value noise in [0, 1) at sample (x, y).
+    #[inline(always)]
+    fn at(&self, x: usize, y: usize) -> f32 {
+        let (ix, sx) = self.cols[x];
+        let (iy, sy) = self.rows[y];
+        let i = iy * self.gw + ix;
+        let (a, b) = (self.lattice[i], self.lattice[i + 1]);
+        let (c, d) = (self.lattice[i + self.gw], self.lattice[i + self.gw + 1]);
+        let top = a + (b - a) * sx;
+        let bot = c + (d - c) * sx;
+        top + (bot - top) * sy
+    }
 }
 
 /// The foam brightness factor for a `width`×`height` image, row-major, each value in
@@ -55,12 +92,12 @@ pub fn foam_factor(seed: u64, width: usize, height: usize, out: &mut Vec<f32>) {
     let mottle_seed = mix64(seed ^ 0x6d6f_7474_6c65);
     let grain_seed = mix64(seed ^ 0x6772_6169_6e00);
     let pore_seed = mix64(seed ^ 0x706f_7265_0000);
+    let coarse = ValueNoise::new(mottle_seed, hw, hh, 22.0);
+    let fine = ValueNoise::new(mottle_seed ^ 1, hw, hh, 7.0);
     let mut half = vec![0.0f32; hw * hh];
     for y in 0..hh {
         for x in 0..hw {
-            let (xf, yf) = (x as f32, y as f32);
-            let mottle = 0.65 * value_noise(mottle_seed, xf, yf, 22.0)
-                + 0.35 * value_noise(mottle_seed ^ 1, xf, yf, 7.0);
+            let mottle = 0.65 * coarse.at(x, y) + 0.35 * fine.at(x, y);
             let grain = unit(grain_seed, x as i64, y as i64);
             let pore = if unit(pore_seed, x as i64, y as i64) < 0.05 {
                 -0.22

@@ -27,6 +27,7 @@ mod source;
 #[cfg(test)]
 mod tests;
 
+pub use font::caption;
 pub use jaws::JawView;
 pub use randomise::{CABLE_GRAY_THRESHOLD, Look};
 pub use raster::{GBuffer, Material};
@@ -104,6 +105,31 @@ const AO_PROBES: [(i32, i32); 16] = [
     (-4, -4),
 ];
 
+/// The look fields the bare table depends on (floats by their bits: exact equality).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+struct BackgroundKey {
+    foam_seed: u64,
+    foam_rgb: [u32; 3],
+    blur_sigma: u32,
+    noise_sigma: u32,
+    noise_seed: u64,
+}
+
+impl BackgroundKey {
+    fn of(look: &Look) -> Self {
+        Self {
+            foam_seed: look.foam_seed,
+            foam_rgb: look.foam_rgb.map(f32::to_bits),
+            blur_sigma: look.blur_sigma.to_bits(),
+            noise_sigma: look.noise_sigma.to_bits(),
+            noise_seed: look.noise_seed,
+        }
+    }
+}
+
+/// The farthest an ambient-occlusion probe reaches along x or y (px).
+const AO_REACH: usize = 5;
+
 /// Renders scenes for one camera. Holds its buffers so a frame allocates only its image.
 pub struct Renderer {
     camera: Camera,
@@ -113,8 +139,19 @@ pub struct Renderer {
     shadow: ShadowMap,
     foam: Vec<f32>,
     foam_seed: Option<u64>,
+    /// The table as the sensor sees it with nothing on it (foam, blur, noise, 8-bit), and
+    /// the look fields it depends on: a frame starts from a copy and re-renders only the
+    /// box around the cable, the jaws and their shadows.
+    background: RgbImage,
+    background_key: Option<BackgroundKey>,
+    /// Scratch of the single-channel foam blur.
+    foam_blur: Vec<[f32; 1]>,
+    foam_tmp: Vec<[f32; 1]>,
     rgb: Vec<[f32; 3]>,
     tmp: Vec<[f32; 3]>,
+    /// Scratch of `mark_near`: row counts and the mask over the composed region.
+    near_rows: Vec<u16>,
+    near: Vec<bool>,
     table_shadow: Vec<f32>,
     capsules: Vec<WorldCapsule>,
     /// Capsules this close along the cable never shadow each other (see `surface_lit`).
@@ -149,8 +186,14 @@ impl Renderer {
             shadow: ShadowMap::new(width, height),
             foam: Vec::new(),
             foam_seed: None,
+            background: RgbImage::new(0, 0),
+            background_key: None,
+            foam_blur: Vec::new(),
+            foam_tmp: Vec::new(),
             rgb: vec![[0.0; 3]; width * height],
             tmp: Vec::new(),
+            near_rows: Vec::new(),
+            near: Vec::new(),
             table_shadow: Vec::new(),
             capsules: Vec::new(),
             self_shadow_span: 0,
@@ -172,29 +215,83 @@ impl Renderer {
     pub fn render(&mut self, scene: &Scene<'_>, look: &Look) -> Result<RgbImage, RenderError> {
         look.validate()?;
         self.collect(scene)?;
+        self.ensure_background(look);
+        let light = look.light_dir();
+        self.rasterise(&light)?;
+        let lighting = Lighting::new(look);
+        let radius = scene.cable_radius as f32;
+        let shadow_box = self.table_shadows(look, radius);
+        let (w, h) = (self.width, self.height);
+        let region = self.gbuf.dirty.grown(6, w, h).union(&shadow_box);
+        let mut img = self.background.clone();
+        if region.is_empty() {
+            return Ok(img);
+        }
+        // Outside `region` the frame is the bare table; the blur mixes it in up to its
+        // radius, so re-expose `region` grown by it, blurring from `region` grown twice.
+        let blur = sensor::blur_radius(look.blur_sigma);
+        let exposed = region.grown(blur, w, h);
+        let read = exposed.grown(blur, w, h);
+        let f = look.foam_rgb;
+        for y in read.y0..read.y1 {
+            for i in y * w + read.x0..y * w + read.x1 {
+                let k = self.foam[i];
+                self.rgb[i] = [f[0] * k, f[1] * k, f[2] * k];
+            }
+        }
+        self.compose(look, &lighting, shadow_box, region, radius);
+        sensor::blur_box(&mut self.rgb, &mut self.tmp, w, h, look.blur_sigma, exposed);
+        sensor::expose_box(
+            &self.rgb,
+            &mut img,
+            exposed,
+            look.noise_sigma,
+            look.noise_seed,
+        );
+        Ok(img)
+    }
+
+    /// The bare table of `look` (cached while the foam, blur and noise stay the same).
+    fn ensure_background(&mut self, look: &Look) {
         if self.foam_seed != Some(look.foam_seed) {
             background::foam_factor(look.foam_seed, self.width, self.height, &mut self.foam);
             self.foam_seed = Some(look.foam_seed);
         }
-        let light = look.light_dir();
-        self.rasterise(&light)?;
-        let lighting = Lighting::new(look);
-        let shadow_box = self.table_shadows(look, scene.cable_radius as f32);
-        self.compose(look, &lighting, shadow_box, scene.cable_radius as f32);
-        sensor::blur(
-            &mut self.rgb,
-            &mut self.tmp,
+        let key = BackgroundKey::of(look);
+        if self.background_key == Some(key) {
+            return;
+        }
+        // Blur is linear: blurring the foam factor (one channel) and then tinting it is the
+        // tinted table blurred.
+        self.foam_blur.clear();
+        self.foam_blur.extend(self.foam.iter().map(|k| [*k]));
+        let all = PixelBox {
+            x0: 0,
+            y0: 0,
+            x1: self.width,
+            y1: self.height,
+        };
+        sensor::blur_box(
+            &mut self.foam_blur,
+            &mut self.foam_tmp,
             self.width,
             self.height,
             look.blur_sigma,
+            all,
         );
-        Ok(sensor::expose(
+        let f = look.foam_rgb;
+        for (o, [k]) in self.rgb.iter_mut().zip(&self.foam_blur) {
+            *o = [f[0] * k, f[1] * k, f[2] * k];
+        }
+        self.background = RgbImage::new(self.width as u32, self.height as u32);
+        sensor::expose_box(
             &self.rgb,
-            self.width as u32,
-            self.height as u32,
+            &mut self.background,
+            all,
             look.noise_sigma,
             look.noise_seed,
-        ))
+        );
+        self.background_key = Some(key);
     }
 
     /// Renders a simulated world: its cable and both grippers (clipped when out of view).
@@ -333,21 +430,18 @@ impl Renderer {
         bx
     }
 
-    /// Foam everywhere, then shadows, occlusion and the shaded cable and jaws where they are.
-    fn compose(&mut self, look: &Look, lighting: &Lighting, shadow_box: PixelBox, radius: f32) {
-        let f = look.foam_rgb;
-        for (o, k) in self.rgb.iter_mut().zip(&self.foam) {
-            *o = [f[0] * k, f[1] * k, f[2] * k];
-        }
-        let region = self
-            .gbuf
-            .dirty
-            .grown(6, self.width, self.height)
-            .union(&shadow_box);
-        if region.is_empty() {
-            return;
-        }
+    /// Over the foam already in `rgb`: shadows, occlusion and the shaded cable and jaws,
+    /// inside `region` (everything else is bare table).
+    fn compose(
+        &mut self,
+        look: &Look,
+        lighting: &Lighting,
+        shadow_box: PixelBox,
+        region: PixelBox,
+        radius: f32,
+    ) {
         let (w, h) = (self.width, self.height);
+        self.mark_near(region, 0.2 * radius);
         let sb = shadow_box;
         let sbw = sb.x1.saturating_sub(sb.x0);
         for y in region.y0..region.y1 {
@@ -358,10 +452,17 @@ impl Renderer {
                 } else {
                     0.0
                 };
-                let table_ao = self.occlusion(x, y, 0.0, radius, w, h);
+                // Only a surface within the probes' reach can occlude the table.
+                let near = self.near[(y - region.y0) * (region.x1 - region.x0) + x - region.x0];
+                let cov = self.gbuf.coverage[i];
+                // A fully covered pixel shows none of the table (its weight below is 0).
+                let table_ao = if near && cov < 1.0 {
+                    self.occlusion(x, y, 0.0, radius, w, h)
+                } else {
+                    1.0
+                };
                 let dim = (1.0 - look.shadow_strength * table_shadow) * table_ao;
                 let bg = self.rgb[i].map(|c| c * dim);
-                let cov = self.gbuf.coverage[i];
                 if cov <= 0.0 {
                     self.rgb[i] = bg;
                     continue;
@@ -383,12 +484,80 @@ impl Renderer {
         }
     }
 
+    /// `near[p]` for each pixel p of `region`: some surface higher than `bias` lies within
+    /// the ambient-occlusion probes' reach (a square of ±`AO_REACH` px). Where it is false
+    /// the table's occlusion is exactly 1, so its 8–16 probes are skipped. Two passes of
+    /// running counts (rows, then columns): O(1) per pixel.
+    fn mark_near(&mut self, region: PixelBox, bias: f32) {
+        let (w, h) = (self.width, self.height);
+        let (rw, rh) = (region.x1 - region.x0, region.y1 - region.y0);
+        let rows = region.y0.saturating_sub(AO_REACH)..(region.y1 + AO_REACH).min(h);
+        let (x_lo, x_hi) = (
+            region.x0.saturating_sub(AO_REACH),
+            (region.x1 + AO_REACH).min(w),
+        );
+        // Row pass: how many high pixels within ±reach along the row, per region column.
+        self.near_rows.clear();
+        self.near_rows.resize(rows.len() * rw, 0);
+        for (r, y) in rows.clone().enumerate() {
+            let z = &self.gbuf.z[y * w..(y + 1) * w];
+            let high = |x: usize| u16::from(z[x] > bias);
+            let mut count: u16 = (x_lo..(region.x0 + AO_REACH + 1).min(x_hi)).map(high).sum();
+            for x in region.x0..region.x1 {
+                self.near_rows[r * rw + x - region.x0] = count;
+                if x + AO_REACH + 1 < x_hi {
+                    count += high(x + AO_REACH + 1);
+                }
+                if x >= x_lo + AO_REACH {
+                    count -= high(x - AO_REACH);
+                }
+            }
+        }
+        // Column pass over the row counts.
+        self.near.clear();
+        self.near.resize(rw * rh, false);
+        let first = rows.start;
+        for x in 0..rw {
+            let at = |y: usize| self.near_rows[(y - first) * rw + x];
+            let mut count: u32 = (first..(region.y0 + AO_REACH + 1).min(rows.end))
+                .map(|y| u32::from(at(y)))
+                .sum();
+            for y in region.y0..region.y1 {
+                self.near[(y - region.y0) * rw + x] = count > 0;
+                if y + AO_REACH + 1 < rows.end {
+                    count += u32::from(at(y + AO_REACH + 1));
+                }
+                if y >= first + AO_REACH {
+                    count -= u32::from(at(y - AO_REACH));
+                }
+            }
+        }
+    }
+
     /// Ambient occlusion at pixel (x, y) whose surface is at height `z`: the fraction of
     /// nearby probes that rise above it, weighted by how much (up to one cable diameter).
     fn occlusion(&self, x: usize, y: usize, z: f32, radius: f32, w: usize, h: usize) -> f32 {
         let bias = 0.2 * radius;
         let scale = 1.0 / (2.0 * radius);
         let mut occ = 0.0;
+        if x >= AO_REACH && y >= AO_REACH && x + AO_REACH < w && y + AO_REACH < h {
+            // Every probe is inside the image: index arithmetic only, same sums.
+            let base = (y * w + x) as isize;
+            let z_at = |dx: i32, dy: i32| {
+                self.gbuf.z[(base + dy as isize * w as isize + dx as isize) as usize]
+            };
+            for (k, (dx, dy)) in AO_PROBES.iter().enumerate() {
+                occ += ((z_at(*dx, *dy) - z - bias) * scale).clamp(0.0, 1.0);
+                if k == 7
+                    && occ == 0.0
+                    && z == 0.0
+                    && !AO_PROBES[8..].iter().any(|(dx, dy)| z_at(*dx, *dy) > bias)
+                {
+                    return 1.0;
+                }
+            }
+            return 1.0 - 0.75 * (2.0 * occ / AO_PROBES.len() as f32).min(1.0);
+        }
         for (k, (dx, dy)) in AO_PROBES.iter().enumerate() {
             let (px, py) = (x as i32 + dx, y as i32 + dy);
             if px < 0 || py < 0 || px >= w as i32 || py >= h as i32 {
