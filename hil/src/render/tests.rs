@@ -52,6 +52,29 @@ fn same_scene_and_seed_give_identical_bytes() {
     assert_eq!(a.dimensions(), (640, 480));
 }
 
+/// The cached bare table: a frame re-rendered only around the cable, after the cable moved
+/// away, equals a fresh renderer's frame byte for byte (nothing of the old cable or its
+/// shadow is left behind; noise and blur are on, so the box edges would show).
+#[test]
+fn a_moved_cable_over_the_cached_table_renders_as_from_scratch() {
+    let mut look = Look::sample(&mut ChaCha8Rng::seed_from_u64(5));
+    look.noise_sigma = 3.0;
+    look.blur_sigma = 1.0;
+    let here = trefoil(120, 0.3, [-0.03, 0.02]);
+    let there = trefoil(120, 1.1, [0.04, -0.02]);
+    let scene = |cable| Scene {
+        cable,
+        cable_radius: R,
+        jaws: &[],
+    };
+    let mut reused = renderer();
+    let first = reused.render(&scene(&here), &look).unwrap();
+    let moved = reused.render(&scene(&there), &look).unwrap();
+    let fresh = renderer().render(&scene(&there), &look).unwrap();
+    assert_eq!(moved.as_raw(), fresh.as_raw());
+    assert_ne!(first.as_raw(), moved.as_raw());
+}
+
 /// Two straight strands crossing at w_c: A along x resting on the table, B along y lying
 /// on A. Returns the image and the pixel of the crossing.
 fn crossing(b_on_top: bool) -> (Renderer, RgbImage, (u32, u32)) {
