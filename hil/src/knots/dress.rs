@@ -1,6 +1,6 @@
 //! Dressing a knot the way one ties one by hand: tie it loosely at the cable's full
-//! radius in a longer working piece, pull both ends until the knot jams at the draw's
-//! tension, then cut the piece to the cable's length around the knot.
+//! radius in a longer working piece, pull its ends until the knot is as tight as the
+//! draw asks (or jams), then cut the piece to the cable's length around the knot.
 //!
 //! Why not inflate a compact template (`generate::relax`): a template short enough for
 //! the 0.15 m cable has strands far closer than 2r, and while the contact radius grows
@@ -22,7 +22,7 @@ const TEMPLATE_SCALE: f64 = 1.05;
 /// Straight lead either side of the template in the working piece (m).
 const LEAD: f64 = 0.02;
 /// Shortest tail either side of the knot after the cut (m): a jaw must grasp an end.
-pub(super) const TAIL_MIN: f64 = 0.014;
+const TAIL_MIN: f64 = 0.014;
 /// How fast each end is drawn out (m/s) and for how long at most (s).
 const PULL_SPEED: f64 = 0.08;
 const PULL_MAX_S: f64 = 5.0;
@@ -32,6 +32,8 @@ const PULL_MAX_S: f64 = 5.0;
 const TARGET_LOOSE: f64 = 0.95;
 const TARGET_TIGHT: f64 = 0.6;
 const STRAIN_CAP: f64 = 0.15;
+/// The strain a section of several is pulled to at tightness 0 (`STRAIN_CAP` at 1).
+const CAP_LOOSE: f64 = 0.05;
 /// Bending softened this much, damping (1/s) and iterations while pulling: the rope must
 /// slide through itself rather than spring loops open.
 const SOFTEN: f64 = 30.0;
@@ -43,13 +45,14 @@ const ANNEAL_S: f64 = 0.4;
 const SETTLE_S: f64 = 1.0;
 
 /// The working piece: template at `TEMPLATE_SCALE`·r, straight leads, equal segments of
-/// the cable's rest length (so any window of it is a valid cable).
+/// the cable's rest length (so any window of it is a valid cable); and the nodes nearest
+/// the joints between its component knots.
 pub(super) fn working_piece(
     params: &WorldParams,
     draw: &Draw,
-) -> Result<Vec<Point3<f64>>, super::TemplateError> {
+) -> Result<(Vec<Point3<f64>>, Vec<usize>), super::TemplateError> {
     let c = &params.cable;
-    let mut core = core_of(&draw.knots, &draw.handed, TEMPLATE_SCALE * c.radius)?;
+    let (mut core, joints) = core_of(&draw.knots, &draw.handed, TEMPLATE_SCALE * c.radius)?;
     let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
     for p in &mut core {
         p.z += c.radius - zmin;
@@ -76,7 +79,12 @@ pub(super) fn working_piece(
     }
     let l0 = c.length / (c.nodes - 1) as f64;
     let n = (arclength(&path) / l0).round() as usize + 1;
-    Ok(resample(&path, n))
+    let scale = arclength(&path) / ((n - 1) as f64 * l0);
+    let joints = joints
+        .iter()
+        .map(|j| ((arclength(&path[..=steps + j]) / scale / l0).round() as usize).min(n - 1))
+        .collect();
+    Ok((resample(&path, n), joints))
 }
 
 /// Parameters of the working piece's world: same cable per metre, walls out of the way.
@@ -89,25 +97,25 @@ fn piece_params(params: &WorldParams, nodes: usize) -> WorldParams {
     p
 }
 
-/// Ties `draw` into the working piece `piece`, pulls it to end-segment strain `tension`,
-/// and returns the cable's nodes cut around the knot (tails split by `cut` ∈ [0, 1]),
-/// posed by the draw's yaw and offset. `Ok(Err(why))` when the knot does not fit.
+/// Ties `draw` into the working piece `piece`, pulls it tight and returns the cable's
+/// nodes cut around the knot (tails split by `draw.cut`), posed by the draw's yaw and
+/// offset. `Ok(Err(why))` when the knot does not fit the cable.
+///
+/// A piece of several knots in series (two knots, or a square's two trefoils) is pulled
+/// one section at a time with the joints between them held, each from its own end: pulled
+/// from both ends at once, every knot would shed its slack into the run between them and
+/// leave them far apart.
 pub(super) fn tie(
     params: &WorldParams,
     draw: &Draw,
     piece: &[Point3<f64>],
+    joints: &[usize],
     tightness: f64,
 ) -> Result<Result<Cut, String>, WorldError> {
     let n = piece.len();
     let mut world = World::for_dressing(piece_params(params, n), piece)?;
     let base = world.cable().params;
     let frame = world.params().frame_dt;
-    let ends = [(0usize, 1usize), (n - 1, n - 2)];
-    let mut pins = ends.map(|(e, _)| piece[e]);
-    let dirs = ends.map(|(e, inner)| {
-        let d = piece[e] - piece[inner];
-        Vector3::new(d.x, d.y, 0.0).normalize()
-    });
     {
         let c = world.cable_mut();
         c.params.bend_compliance = base.bend_compliance * SOFTEN;
@@ -116,45 +124,61 @@ pub(super) fn tie(
         c.params.mu_table = 0.0;
         c.params.iterations = DRESS_ITERATIONS;
     }
-    let rest = world.cable().segment_length();
-    let camera = Camera::overhead(640, 480);
+    // Sections between the ends and the joints; each is pulled from its outer end(s).
+    let mut bounds = vec![0usize];
+    bounds.extend(joints.iter().copied().filter(|j| *j > 0 && *j < n - 1));
+    bounds.push(n - 1);
+    let sections = bounds.len() - 1;
+    let stages: Vec<(usize, usize, Vec<usize>)> = if sections == 1 {
+        vec![(0, n - 1, vec![0, n - 1])]
+    } else if sections == 2 {
+        vec![(0, bounds[1], vec![0]), (bounds[1], n - 1, vec![n - 1])]
+    } else {
+        // Not drawn by any tier (three knots in series): pull the whole piece.
+        vec![(0, n - 1, vec![0, n - 1])]
+    };
     // Each knot may take the default cable's budget; never more than 150 nodes hold.
     let budget = knot_budget(params) as f64;
     let most = (MAX_NODES - 1 - 2 * tail_nodes(params) - 2) as f64;
-    let target = (budget * draw.knots.len() as f64).min(most)
+    let total = (budget * draw.knots.len() as f64).min(most)
         * (TARGET_LOOSE + (TARGET_TIGHT - TARGET_LOOSE) * tightness);
-    let mut pulling = [true; 2];
+    // One section: pull to the span target (or until it jams). Several: pull each until
+    // it jams at the draw's tension, so the knots shed their slack outwards, not into the
+    // run between them (a loose first knot would leave the second far away).
+    let (target, cap) = if stages.len() == 1 {
+        (total, STRAIN_CAP)
+    } else {
+        (
+            0.0,
+            CAP_LOOSE + (STRAIN_CAP - CAP_LOOSE) * tightness.clamp(0.0, 1.0),
+        )
+    };
+    for &b in &bounds {
+        world.pin_node(b, Some(piece[b]));
+    }
     let bias = draw.pull.clamp(-1.0, 1.0);
-    let speeds = [
-        PULL_SPEED * (1.0 - 0.5 * bias.max(0.0)),
-        PULL_SPEED * (1.0 + 0.5 * bias.min(0.0)),
-    ];
-    let mut frames = 0;
-    while pulling.iter().any(|p| *p) {
-        frames += 1;
-        if frames > (PULL_MAX_S / frame).round() as usize {
-            break;
-        }
-        if frames % 3 == 0 {
-            let p = world.cable_points();
-            let span = Projection::new(p, params.cable.radius, &camera)
-                .and_then(|q| knot_span(&q))
-                .map_or(0.0, |(lo, hi)| hi - lo);
-            if span <= target || world.cable().max_strain() > STRAIN_CAP {
-                break;
-            }
-            for (j, (e, inner)) in ends.iter().enumerate() {
-                let strain = ((p[*e] - p[*inner]).norm() - rest) / rest;
-                pulling[j] &= strain < STRAIN_CAP;
-            }
-        }
-        for (j, (e, _)) in ends.iter().enumerate() {
-            if pulling[j] {
-                pins[j] += dirs[j] * (speeds[j] * frame);
-            }
-            world.pin_node(*e, Some(pins[j]));
-        }
-        world.step(frame)?;
+    for (lo, hi, ends) in &stages {
+        let mut pulls: Vec<Pull> = ends
+            .iter()
+            .map(|&e| {
+                let inner = if e == 0 { 1 } else { e - 1 };
+                let p = world.cable_points();
+                let d = p[e] - p[inner];
+                let speed = if e == 0 {
+                    PULL_SPEED * (1.0 - 0.5 * bias.max(0.0))
+                } else {
+                    PULL_SPEED * (1.0 + 0.5 * bias.min(0.0))
+                };
+                Pull {
+                    node: e,
+                    inner,
+                    pin: p[e],
+                    dir: Vector3::new(d.x, d.y, 0.0).normalize(),
+                    speed,
+                }
+            })
+            .collect();
+        pull(&mut world, params, &mut pulls, (*lo, *hi), target, cap)?;
     }
     let anneal = (ANNEAL_S / frame).round() as usize;
     for k in 1..=anneal {
@@ -169,11 +193,82 @@ pub(super) fn tie(
     Ok(cut(params, draw, world.cable_points()))
 }
 
+/// One end being drawn out: the node, its neighbour (for the end strain), where it is
+/// pinned, the direction and speed it is drawn at.
+struct Pull {
+    node: usize,
+    inner: usize,
+    pin: Point3<f64>,
+    dir: Vector3<f64>,
+    speed: f64,
+}
+
+/// Draws the ends in `pulls` outwards until
+/// the crossings among nodes `section` span at most `target` segments, or a segment is
+/// strained by `STRAIN_CAP` (the knot has jammed), or `PULL_MAX_S` has passed.
+fn pull(
+    world: &mut World,
+    params: &WorldParams,
+    pulls: &mut [Pull],
+    section: (usize, usize),
+    target: f64,
+    cap: f64,
+) -> Result<(), WorldError> {
+    let camera = Camera::overhead(640, 480);
+    let frame = world.params().frame_dt;
+    let rest = world.cable().segment_length();
+    let mut pulling = vec![true; pulls.len()];
+    for frames in 1..=(PULL_MAX_S / frame).round() as usize {
+        if frames % 3 == 0 {
+            let p = world.cable_points();
+            let span = Projection::new(p, params.cable.radius, &camera)
+                .and_then(|q| section_span(&q, section))
+                .map_or(0.0, |(lo, hi)| hi - lo);
+            // Strain of this section only: a section pulled before stays jammed and held.
+            let strain = p[section.0..=section.1]
+                .windows(2)
+                .map(|w| ((w[1] - w[0]).norm() - rest).abs() / rest)
+                .fold(0.0, f64::max);
+            if span <= target || strain > cap {
+                break;
+            }
+            for (j, u) in pulls.iter().enumerate() {
+                let strain = ((p[u.node] - p[u.inner]).norm() - rest) / rest;
+                pulling[j] &= strain < cap;
+            }
+            if !pulling.iter().any(|p| *p) {
+                break;
+            }
+        }
+        for (j, u) in pulls.iter_mut().enumerate() {
+            if pulling[j] {
+                u.pin += u.dir * (u.speed * frame);
+            }
+            world.pin_node(u.node, Some(u.pin));
+        }
+        world.step(frame)?;
+    }
+    Ok(())
+}
+
+/// First and last cable position of the crossings whose both strands lie in `section`
+/// (node indices, inclusive).
+fn section_span(proj: &Projection, section: (usize, usize)) -> Option<(f64, f64)> {
+    let (a, b) = (section.0 as f64, section.1 as f64);
+    let raw: Vec<_> = raw_crossings(proj)
+        .into_iter()
+        .filter(|c| c.a >= a && c.b <= b)
+        .collect();
+    let lo = raw.iter().map(|c| c.a).fold(f64::INFINITY, f64::min);
+    let hi = raw.iter().map(|c| c.b).fold(f64::NEG_INFINITY, f64::max);
+    (!raw.is_empty()).then_some((lo, hi))
+}
+
 /// The most nodes a cable may have (the 60–150).
 const MAX_NODES: usize = 150;
 
 /// The cut: the cable's parameters (its length grown past the default only when the
-/// tight knot does not fit it, see `cut_params`) and its nodes.
+/// tight knot does not fit it, see `cut`) and its nodes.
 pub(super) type Cut = (WorldParams, Vec<Point3<f64>>);
 
 /// `params` with a cable of `nodes` nodes of the same segment length and mass per metre.

@@ -94,7 +94,7 @@ pub fn initial_curve(
         .collect::<Vec<_>>()
         .join("+");
     // Template length scales with its radius: measure at r, then pick the scale.
-    let unit = core_of(&draw.knots, &draw.handed, c.radius)?;
+    let (unit, _) = core_of(&draw.knots, &draw.handed, c.radius)?;
     let unit_len = arclength(&unit);
     let want = SCALE_LOOSE + (SCALE_TIGHT - SCALE_LOOSE) * draw.tightness;
     let fit = (c.length - 2.0 * TAIL_MIN) / unit_len;
@@ -107,7 +107,7 @@ pub fn initial_curve(
         });
     }
     let rt = scale * c.radius;
-    let mut core = core_of(&draw.knots, &draw.handed, rt)?;
+    let (mut core, _) = core_of(&draw.knots, &draw.handed, rt)?;
     // Lift so the lowest point rests on the table.
     let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
     for p in &mut core {
@@ -147,21 +147,29 @@ pub fn initial_curve(
     Ok((nodes, rt))
 }
 
+/// The draw's knots in series: their core centre line and its joints (see
+/// [`Template::joints`]).
 pub(super) fn core_of(
     knots: &[KnotClass],
     handed: &[f64],
     rt: f64,
-) -> Result<Vec<Point3<f64>>, TemplateError> {
+) -> Result<(Vec<Point3<f64>>, Vec<usize>), TemplateError> {
     let mut out: Vec<Point3<f64>> = Vec::new();
+    let mut joints = Vec::new();
     for (k, h) in knots.iter().zip(handed) {
-        let Template { core } = template(*k, rt, *h)?;
-        out = if out.is_empty() {
-            core
+        let Template { core, joints: own } = template(*k, rt, *h)?;
+        if out.is_empty() {
+            out = core;
+            joints = own;
         } else {
-            series(&out, &core, rt)
-        };
+            let (joined, j) = series(&out, &core, rt);
+            let offset = joined.len() - core.len();
+            joints.push(j);
+            joints.extend(own.iter().map(|i| i + offset));
+            out = joined;
+        }
     }
-    Ok(out)
+    Ok((out, joints))
 }
 
 /// From z_end at f = 0 to the table height at f = 1, smoothly over the tail's first part.
@@ -333,9 +341,9 @@ pub(crate) fn generate(
             .collect::<Vec<_>>()
             .join("+");
         let min: usize = d.knots.iter().map(|k| k.min_crossings()).sum();
-        let piece = dress::working_piece(params, &d)?;
+        let (piece, joints) = dress::working_piece(params, &d)?;
         let det = template_det(&piece, params.cable.radius);
-        match dress::tie(params, &d, &piece, d.tightness)? {
+        match dress::tie(params, &d, &piece, &joints, d.tightness)? {
             Err(w) => why = w,
             Ok((cut, nodes)) => {
                 let mut world = World::with_cable(cut, &nodes)?;
@@ -389,7 +397,7 @@ mod tests {
             };
             // Measured at the cable's radius, before fitting: the template geometry itself.
             let core = match core_of(&d.knots, &d.handed, params.cable.radius) {
-                Ok(c) => c,
+                Ok((c, _)) => c,
                 Err(TemplateError::Unsupported(_)) => continue,
                 Err(e) => panic!("{k}: {e}"),
             };

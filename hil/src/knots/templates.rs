@@ -21,6 +21,9 @@ use nalgebra::Point3;
 #[derive(Clone, Debug, PartialEq)]
 pub struct Template {
     pub core: Vec<Point3<f64>>,
+    /// Indices into `core` where one component knot ends and the next begins (the middle
+    /// of the run joining them): the square and granny have one, the others none.
+    pub joints: Vec<usize>,
 }
 
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -106,20 +109,26 @@ fn smooth(t: f64) -> f64 {
 /// The template of `knot` for template radius `rt` (m); `handed` = ±1 picks the
 /// mirror image.
 pub fn template(knot: KnotClass, rt: f64, handed: f64) -> Result<Template, TemplateError> {
-    let core = match knot {
-        KnotClass::Overhand => twist(1, rt),
-        KnotClass::FigureEight => twist(2, rt),
-        KnotClass::DoubleOverhand => twist(3, rt),
-        KnotClass::Stevedore => twist(4, rt),
-        KnotClass::TripleOverhand => twist(5, rt),
-        KnotClass::Square => series(&trefoil(rt), &mirror(&trefoil(rt)), rt),
-        KnotClass::Granny => series(&trefoil(rt), &trefoil(rt), rt),
+    let (core, joints) = match knot {
+        KnotClass::Overhand => (twist(1, rt), vec![]),
+        KnotClass::FigureEight => (twist(2, rt), vec![]),
+        KnotClass::DoubleOverhand => (twist(3, rt), vec![]),
+        KnotClass::Stevedore => (twist(4, rt), vec![]),
+        KnotClass::TripleOverhand => (twist(5, rt), vec![]),
+        KnotClass::Square => {
+            let (c, j) = series(&trefoil(rt), &mirror(&trefoil(rt)), rt);
+            (c, vec![j])
+        }
+        KnotClass::Granny => {
+            let (c, j) = series(&trefoil(rt), &trefoil(rt), rt);
+            (c, vec![j])
+        }
         KnotClass::Bowline | KnotClass::AshleyStopper | KnotClass::HeavingLine => {
             return Err(TemplateError::Unsupported(knot));
         }
     };
     let core = if handed < 0.0 { mirror(&core) } else { core };
-    Ok(Template { core })
+    Ok(Template { core, joints })
 }
 
 /// Mirror image (y → −y flips every crossing).
@@ -128,8 +137,9 @@ fn mirror(pts: &[Point3<f64>]) -> Vec<Point3<f64>> {
 }
 
 /// Two cores in series along x: the second starts 2.5 r_t beyond the first's extent,
-/// joined by a straight run below the first knot's eye.
-pub(crate) fn series(a: &[Point3<f64>], b: &[Point3<f64>], rt: f64) -> Vec<Point3<f64>> {
+/// joined by a straight run below the first knot's eye. Also returns the index of the
+/// run's middle (the joint).
+pub(crate) fn series(a: &[Point3<f64>], b: &[Point3<f64>], rt: f64) -> (Vec<Point3<f64>>, usize) {
     let max_a = a.iter().map(|p| p.x).fold(f64::NEG_INFINITY, f64::max);
     let min_b = b.iter().map(|p| p.x).fold(f64::INFINITY, f64::min);
     let dx = max_a + 2.5 * rt - min_b;
@@ -138,8 +148,9 @@ pub(crate) fn series(a: &[Point3<f64>], b: &[Point3<f64>], rt: f64) -> Vec<Point
     p.line_to(Point3::new(start_b.x + dx - 0.5 * rt, start_b.y, start_b.z));
     let mut out = a.to_vec();
     out.extend_from_slice(&p.pts[1..]);
+    let joint = a.len() + (p.pts.len() - 1) / 2;
     out.extend(b.iter().map(|q| Point3::new(q.x + dx, q.y, q.z)));
-    out
+    (out, joint)
 }
 
 /// Height of the template's middle level (strands pass ±`LIFT` around it).
