@@ -43,6 +43,9 @@ pub struct SheetRow {
     pub col: u32,
     /// The seed that tied it and the labels, or the generator's last error.
     pub outcome: Result<(u64, GroundTruth), String>,
+    /// Nodes of the generated cable (101 = the paper's 15 cm; more when the tight knot
+    /// needed a longer cable), 0 when not tied.
+    pub nodes: usize,
 }
 
 impl SheetRow {
@@ -50,10 +53,11 @@ impl SheetRow {
     pub fn summary(&self) -> String {
         match &self.outcome {
             Ok((seed, t)) => format!(
-                "{:<16} tier {}  seed {seed}  crossings {:>2} (min {})",
+                "{:<16} tier {}  seed {seed}  crossings {:>2}, strand pairs crossing {:>2} (min {})",
                 self.knot.name(),
                 self.tier,
                 t.crossings.len(),
+                strand_pairs(t),
                 self.knot.min_crossings()
             ),
             Err(why) => format!(
@@ -63,6 +67,15 @@ impl SheetRow {
             ),
         }
     }
+}
+
+/// Crossings counted per pair of strands (a vertex of 3 strands is 3 crossings): what the
+/// minimal crossing number bounds; the labels' vertices merge strands within one diameter.
+pub fn strand_pairs(t: &GroundTruth) -> usize {
+    t.crossings
+        .iter()
+        .map(|c| c.strands * (c.strands - 1) / 2)
+        .sum()
 }
 
 /// Seeds tried per class before the tile reports the generator's failure.
@@ -99,6 +112,7 @@ pub fn knot_sheet(seed: u64) -> Result<(RgbImage, Vec<SheetRow>), SheetError> {
                 Err(e) => tied = Err(e.to_string()),
             }
         }
+        let nodes = tied.as_ref().map_or(0, |(_, w)| w.cable_points().len());
         let (mut tile, outcome) = match tied {
             Ok((s, world)) => {
                 let image = renderer
@@ -137,6 +151,7 @@ pub fn knot_sheet(seed: u64) -> Result<(RgbImage, Vec<SheetRow>), SheetError> {
             row,
             col,
             outcome,
+            nodes,
         });
     }
     Ok((sheet, table))
@@ -194,10 +209,10 @@ pub fn markdown(rows: &[SheetRow], command: &str) -> String {
          that accepts it, relaxed by the physics, rendered by the HIL camera (640x480, \
          canonical look), cropped around its crossings and magnified at least 3x. Tiles read left to right, top to bottom. \
          Crossings are the ground truth of the relaxed projection (`untangle hil render \
-         --labels`); the minimal crossing number is the lower bound the generator checks. A class the generator could not tie in {SEEDS_PER_CLASS} seeds shows a dark tile and its error.\n\n"
+         --labels`, one vertex per crossing, strands within one cable diameter merged);          strand pairs count a 3-strand vertex as 3 crossings, and are what the minimal crossing number bounds (the generator checks the projected centre line's crossings against it). A class the generator could not tie in {SEEDS_PER_CLASS} seeds shows a dark tile and its error.\n\n"
     ));
-    s.push_str("| tile (row, col) | class | held out | tier | seed | min. crossings | crossings | max strands | oracle | untangled | density |\n");
-    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|\n");
+    s.push_str("| tile (row, col) | class | held out | tier | seed | min. crossings | crossings | strand pairs | max strands | cable nodes | oracle | untangled | density |\n");
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
         let held = if r.knot.is_held_out() { "yes" } else { "no" };
         let head = format!(
@@ -212,17 +227,19 @@ pub fn markdown(rows: &[SheetRow], command: &str) -> String {
             Ok((seed, t)) => {
                 let max_strands = t.crossings.iter().map(|c| c.strands).max().unwrap_or(0);
                 s.push_str(&format!(
-                    "{head} {seed} | {} | {} | {} | {} | {} | {:.3} |\n",
+                    "{head} {seed} | {} | {} | {} | {} | {} | {} | {} | {:.3} |\n",
                     r.knot.min_crossings(),
                     t.crossings.len(),
+                    strand_pairs(t),
                     max_strands,
+                    r.nodes,
                     if t.oracle.is_some() { "yes" } else { "none" },
                     t.untangled,
                     t.density,
                 ));
             }
             Err(why) => s.push_str(&format!(
-                "{head} - | {} | not tied: {} | | | | |\n",
+                "{head} - | {} | not tied: {} | | | | | | |\n",
                 r.knot.min_crossings(),
                 why.replace('|', "/")
             )),
