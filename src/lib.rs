@@ -9,6 +9,7 @@
 //! - [`motion`]: calibration, action tuple → trajectories.
 //! - [`alloc_count`]: the counting allocator that proves the servo tick allocates nothing.
 //! - [`perception`]: HULK, LOKI, SPiDERMan on tract and the contour analytics.
+//! - [`record`]: the flight recorder (MCAP) and reading a log back for replay.
 
 pub mod alloc_count;
 pub mod chart_io;
@@ -17,3 +18,4 @@ pub mod dvrk;
 pub mod motion;
 pub mod perception;
 pub mod planner;
+pub mod record;
