@@ -226,6 +226,8 @@ struct Written {
 impl Recorder {
     /// Creates (truncates) `path` and starts the writer thread; `capacity` messages can
     /// wait in the channel. The file is created here, so an unwritable path fails now.
+    /// Each slot holds a datagram by value (~1.1 kB), so the channel takes about
+    /// `capacity` kB up front; 4096 slots is ~2 s of both arms' traffic at 1 kHz.
     pub fn create(path: &Path, capacity: usize, mode: Backpressure) -> Result<Self, RecordError> {
         if capacity == 0 {
             return Err(RecordError::ZeroCapacity);
