@@ -128,12 +128,12 @@ fn the_same_messages_in_the_same_order_give_a_byte_identical_file() {
 
 #[test]
 fn a_file_over_several_chunks_is_byte_identical_too() {
-    // 1 MiB chunks: ~8k datagrams of ~150 bytes span two chunks.
+    // 1 MiB chunks: 12k datagrams of ~130 bytes (with record headers) span two chunks.
     let dir = Scratch::new("chunks");
     let run = |p: &Path| {
         let rec = Recorder::create(p, 256, Backpressure::Block).unwrap();
         let tx = rec.sender();
-        for i in 0..8000u64 {
+        for i in 0..12_000u64 {
             let d = format!(
                 r#"{{"servo_cp":{{"Goal":{{"Translation":[{i},0.0,-0.1],"Rotation":[[1,0,0],[0,-1,0],[0,0,-1]]}}}},"seq":{i}}}"#
             );
@@ -147,10 +147,15 @@ fn a_file_over_several_chunks_is_byte_identical_too() {
     };
     let s = run(&dir.file("a.mcap"));
     run(&dir.file("b.mcap"));
-    assert_eq!(s.messages["/dvrk/PSM2/command"], 8000);
+    assert_eq!(s.messages["/dvrk/PSM2/command"], 12_000);
     let a = std::fs::read(dir.file("a.mcap")).unwrap();
+    let chunks = mcap::Summary::read(&a)
+        .unwrap()
+        .and_then(|s| s.stats)
+        .map(|st| st.chunk_count);
+    assert!(chunks >= Some(2), "{chunks:?} chunks");
     assert_eq!(a, std::fs::read(dir.file("b.mcap")).unwrap());
-    assert_eq!(read(&dir.file("a.mcap")).unwrap().len(), 8000);
+    assert_eq!(read(&dir.file("a.mcap")).unwrap().len(), 12_000);
 }
 
 #[test]
