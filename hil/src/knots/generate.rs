@@ -341,7 +341,16 @@ pub(crate) fn generate(
             .collect::<Vec<_>>()
             .join("+");
         let min: usize = d.knots.iter().map(|k| k.min_crossings()).sum();
-        let (piece, joints) = dress::working_piece(params, &d)?;
+        let (piece, joints) = match dress::working_piece(params, &d) {
+            Ok(p) => p,
+            // A class drawn at random that has no template yet (tier 5's bowline, Ashley
+            // stopper, heaving line): draw again. Asked for by name, it is an error.
+            Err(e @ TemplateError::Unsupported(_)) if knot.is_none() => {
+                why = e.to_string();
+                continue;
+            }
+            Err(e) => return Err(e.into()),
+        };
         let det = template_det(&piece, params.cable.radius);
         match dress::tie(params, &d, &piece, &joints, d.tightness)? {
             Err(w) => why = w,
@@ -456,6 +465,12 @@ mod tests {
         assert!(matches!(
             World::generate(9, None, 0),
             Err(WorldError::Tier(TierError::OutOfRange(9)))
+        ));
+        // Drawn at random, tier 5 skips the classes without a template; by name, an error.
+        let w = World::generate(5, None, 0).unwrap();
+        assert!(matches!(
+            w.knots(),
+            [KnotClass::Stevedore | KnotClass::Granny]
         ));
         assert!(matches!(
             World::generate(5, Some(KnotClass::Bowline), 0),
