@@ -451,6 +451,11 @@ mod tests {
             assert!((0.1499..=0.2236).contains(&l), "{l}");
             assert_eq!(w.params().cable.nodes, w.cable_points().len());
         }
+        // The whole pipeline (working piece, staged pull, cut, settle) is a pure function
+        // of the seed: a square tied twice is bit-identical.
+        let a = World::generate(4, Some(KnotClass::Square), 0).unwrap();
+        let b = World::generate(4, Some(KnotClass::Square), 0).unwrap();
+        assert_eq!(a.state_bits(), b.state_bits());
     }
 
     #[test]
