@@ -19,3 +19,4 @@ pub mod motion;
 pub mod perception;
 pub mod planner;
 pub mod record;
+pub mod sim;

@@ -48,8 +48,12 @@ pub struct NodeDeletion {
 }
 
 /// Offsets from the crossing tried for the grasp points (m along the cable): about one
-/// to two and a half cable widths, so a jaw closes on the one strand.
-const OFFSETS: [f64; 4] = [0.006, 0.008, 0.010, 0.012];
+/// to four cable widths, so a jaw closes on the one strand.
+const OFFSETS: [f64; 7] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
+
+/// Least distance between p_pull and p_hold on the table (m): two open jaws (7 mm tips
+/// and 1.5 mm fingers each) must fit side by side, or the arms collide (failure A).
+pub const MIN_SEPARATION: f64 = 0.012;
 
 /// BRUCE's next Node Deletion; `segment` is the cable's segment length (m).
 pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<NodeDeletion> {
@@ -64,8 +68,9 @@ pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<N
     // Towards the right endpoint along the cable: decreasing index if it is node 0; the
     // pull grasps the edge exiting v on the far side.
     let toward_right = if from_start { -1.0 } else { 1.0 };
-    let pull_at = best_offset(proj, under.at, &[-toward_right], segment);
-    let hold_at = best_offset(proj, over.at, &[-1.0, 1.0], segment);
+    let pull_at = best_offset(proj, under.at, &[-toward_right], segment, None);
+    let away = Some((point_at(proj, pull_at), MIN_SEPARATION * proj.px_per_m));
+    let hold_at = best_offset(proj, over.at, &[-1.0, 1.0], segment, away);
     Some(NodeDeletion {
         pull: point_at(proj, pull_at),
         hold: point_at(proj, hold_at),
@@ -102,19 +107,37 @@ pub fn clearance_px(proj: &Projection, at: f64, skip: f64) -> f64 {
     best
 }
 
-fn best_offset(proj: &Projection, at: f64, dirs: &[f64], segment: f64) -> f64 {
+/// The offset from `at` with the most clearance; with `away = (p, d)`, only offsets at
+/// least `d` px from `p` count (if none is, the farthest from `p`).
+fn best_offset(
+    proj: &Projection,
+    at: f64,
+    dirs: &[f64],
+    segment: f64,
+    away: Option<(Point2<f64>, f64)>,
+) -> f64 {
     let last = (proj.px.len() - 1) as f64;
-    let mut best = (f64::NEG_INFINITY, at);
+    let mut best = (false, f64::NEG_INFINITY, at);
     // Strands within one cable width (along the cable) of the point are its own.
     let skip = 2.0 * proj.radius_px / proj.px_per_m / segment;
     for &d in dirs {
         for o in OFFSETS {
             let cand = (at + d * o / segment).clamp(0.0, last);
-            let c = clearance_px(proj, cand, skip);
-            if c > best.0 + 1e-9 {
-                best = (c, cand);
+            let (ok, score) = match away {
+                None => (true, clearance_px(proj, cand, skip)),
+                Some((p, min)) => {
+                    let sep = (point_at(proj, cand) - p).norm();
+                    if sep >= min {
+                        (true, clearance_px(proj, cand, skip))
+                    } else {
+                        (false, sep)
+                    }
+                }
+            };
+            if (ok && !best.0) || (ok == best.0 && score > best.1 + 1e-9) {
+                best = (ok, score, cand);
             }
         }
     }
-    best.1
+    best.2
 }

@@ -98,7 +98,7 @@ pub fn wedged_arms(world: &World) -> Vec<Arm> {
         .filter(|&a| {
             let jaw = world.jaw(a);
             let high = jaw.pose().position.z > 4.0 * world.cable_radius() * 2.0;
-            high && (jaw.is_holding() || nodes_between_fingers(world, a) > 0)
+            high && (jaw.held_nodes().next().is_some() || nodes_between_fingers(world, a) > 0)
         })
         .collect()
 }

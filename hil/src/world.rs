@@ -166,7 +166,16 @@ pub struct World {
     colliders: Vec<Collider>,
     /// Explicit kinematic pins (knot dressing), separate from what the jaws hold.
     pins: Vec<Option<Point3<f64>>>,
+    slip_count: u64,
 }
+
+/// Strain of a segment leaving a grasp at which the grip slips (see
+/// [`World::slips`]): 25 % over [`SLIP_SPAN`] segments. A knot pulled tight by both
+/// ends with unbounded grip was squeezed until its strands passed through each other
+/// (`examples/pull_probe.rs`: untied at 38 % mean stretch); with this grip it stays tied.
+pub const SLIP_STRAIN: f64 = 0.25;
+/// Segments over which the strain leaving a grip is averaged.
+pub const SLIP_SPAN: usize = 5;
 
 impl World {
     /// A world with the cable at `points` (exactly `params.cable.nodes`), jaws at home.
@@ -198,6 +207,7 @@ impl World {
             tier: None,
             colliders: Vec::with_capacity(4),
             pins: vec![None; nodes],
+            slip_count: 0,
         }
     }
 
@@ -331,10 +341,69 @@ impl World {
                 }
                 self.cable.substep(h, &self.colliders);
             }
+            self.slip_overloaded_grips();
         }
         self.time += dt;
         self.update_events();
         Ok(())
+    }
+
+    /// A parallel jaw holds the cable by friction, so its grip is finite: when a segment
+    /// leaving a held run is stretched by more than [`SLIP_STRAIN`] (the pull on the
+    /// cable exceeds the grip), the strands slide out of the fingers. Without this a
+    /// kinematic grasp pulls with unbounded force, and a knot pulled tight by both ends
+    /// would be squeezed until its strands pass through each other.
+    fn slip_overloaded_grips(&mut self) {
+        let rest = self.cable.segment_length();
+        let pts = self.cable.points();
+        let n = pts.len();
+        let r = self.cable.radius();
+        for jaw in &mut self.jaws {
+            let g = *jaw.geometry();
+            // Held, or squeezed by the fingers: inside the jaw's footprint.
+            let held = |i: usize| {
+                if jaw.held.iter().any(|(h, _)| *h == i) {
+                    return true;
+                }
+                let l = jaw.local(&pts[i]);
+                l.z >= -2.0 * r
+                    && l.z <= g.finger_length + r
+                    && l.y.abs() <= 0.5 * g.finger_width + 2.0 * r
+                    && l.x.abs() <= 0.5 * jaw.pose().opening + g.finger_thickness + 2.0 * r
+            };
+            let mut overloaded = false;
+            for (node, _) in &jaw.held {
+                // The pull shows as stretch along the free cable leaving the grip: the
+                // mean strain of the first SLIP_SPAN segments outside the jaw (inside
+                // it, the fingers squeezing a neighbour sideways is no pull).
+                for step in [-1isize, 1] {
+                    let mut i = *node as isize;
+                    while i + step >= 0 && i + step < n as isize && held((i + step) as usize) {
+                        i += step;
+                    }
+                    let (mut sum, mut count) = (0.0, 0usize);
+                    while count < SLIP_SPAN {
+                        let j = i + step;
+                        if j < 0 || j >= n as isize {
+                            break;
+                        }
+                        sum += (pts[j as usize] - pts[i as usize]).norm() / rest - 1.0;
+                        count += 1;
+                        i = j;
+                    }
+                    overloaded |= count == SLIP_SPAN && sum / count as f64 > SLIP_STRAIN;
+                }
+            }
+            if overloaded {
+                jaw.slip();
+                self.slip_count += 1;
+            }
+        }
+    }
+
+    /// How many times a grip has slipped since the world was made.
+    pub fn slips(&self) -> u64 {
+        self.slip_count
     }
 
     fn jaw_speed(&self, starts: &[JawPose; 2], dt: f64) -> f64 {
@@ -357,16 +426,19 @@ impl World {
         }
     }
 
-    /// The jaws' bodies overlap: vertical capsules from each tip up the shaft, of radius
-    /// the half-opening plus a finger thickness.
+    /// The jaws' bodies overlap: vertical capsules over the fingers (tip to hinge), of
+    /// radius the half-opening plus a finger thickness. Above the hinge the shafts lean
+    /// 30° away from each other towards their RCMs (the paper's approach angle, chosen
+    /// "to avoid collisions"), so only the fingers can meet.
     pub fn jaws_collide(&self) -> bool {
         let (a, b) = (self.jaws[0].pose(), self.jaws[1].pose());
         let g = &self.params.jaw;
         let ra = 0.5 * a.opening + g.finger_thickness;
         let rb = 0.5 * b.opening + g.finger_thickness;
         let d = (a.position.xy() - b.position.xy()).norm();
-        let shaft = 0.05;
-        let vertical = a.position.z < b.position.z + shaft && b.position.z < a.position.z + shaft;
+        let fingers = g.finger_length;
+        let vertical =
+            a.position.z < b.position.z + fingers && b.position.z < a.position.z + fingers;
         d < ra + rb && vertical
     }
 

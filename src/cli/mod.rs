@@ -9,6 +9,8 @@ mod dvrk;
 mod hil;
 mod hil_robot;
 mod perceive;
+mod replay;
+mod sim;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -32,6 +34,10 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// The dVRK link: bring-up diagnostics of a real or simulated arm.
     Dvrk(dvrk::DvrkArgs),
+    /// Closed-loop trials on the HIL rig, scored as the paper's Table I.
+    Sim(sim::SimArgs),
+    /// Re-runs perception and the chart on a flight log and checks every decision.
+    Replay(replay::ReplayArgs),
     /// Benchmarks that print figures.
     Bench(bench::BenchArgs),
     /// The simulated world: knot classes and tiers, rendered scenes with labels, the sheet.
@@ -46,6 +52,8 @@ pub fn run() -> ExitCode {
     let result = match cli.command {
         Command::Chart(args) => chart::run(args),
         Command::Perceive(args) => perceive::run(args),
+        Command::Sim(args) => sim::run(args),
+        Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Dvrk(args) => dvrk::run(args),

@@ -206,6 +206,53 @@ pub fn plan_action_for(
     cfg: &MotionConfig,
     duration: f64,
 ) -> Result<Planned, PlanError> {
+    let w = waypoints(a, arm, cfg)?;
+    let fastest = phase_times(&w, &arm.home, cfg);
+    schedule(&w, &arm.home, cfg, &fastest, duration)
+}
+
+/// Plans both arms of a bilateral action (Eq. 2) on one clock: each phase (approach,
+/// grasp, close, lift, move, rotate, lower, release, retreat, home) takes the same time
+/// on both arms, the slower arm's, so the hold arm has closed before the pull arm lifts
+/// and both release together; then the whole is stretched to `duration`.
+pub fn plan_bilateral(
+    actions: [Option<(&ActionTuple, &ArmSetup<'_>)>; 2],
+    cfg: &MotionConfig,
+    duration: f64,
+) -> Result<[Option<Planned>; 2], PlanError> {
+    let mut plans: [Option<(Waypoints, Setpoint)>; 2] = [None, None];
+    let mut common = [0.0f64; PHASES];
+    for (slot, act) in plans.iter_mut().zip(actions) {
+        if let Some((a, arm)) = act {
+            let w = waypoints(a, arm, cfg)?;
+            for (c, t) in common.iter_mut().zip(phase_times(&w, &arm.home, cfg)) {
+                *c = c.max(t);
+            }
+            *slot = Some((w, arm.home));
+        }
+    }
+    let mut out = [None, None];
+    for (o, p) in out.iter_mut().zip(plans) {
+        if let Some((w, home)) = p {
+            *o = Some(schedule(&w, &home, cfg, &common, duration)?);
+        }
+    }
+    Ok(out)
+}
+
+/// Waypoints of one action: pre-grasp, grasp, close, lift, move, rotate, lower, release,
+/// retreat, home.
+const PHASES: usize = 10;
+type Waypoints = [(&'static str, Setpoint); PHASES];
+
+/// The action's waypoints, each checked against the workspace box. An action that
+/// grasps and does not move (Δ = 0, the hold of a Node Deletion or of a Wedged
+/// Recovery) holds the cable down where it is: it does not lift.
+fn waypoints(
+    a: &ActionTuple,
+    arm: &ArmSetup<'_>,
+    cfg: &MotionConfig,
+) -> Result<[(&'static str, Setpoint); PHASES], PlanError> {
     let vals = [a.x, a.y, a.theta_deg, a.dx, a.dy, a.dtheta_deg];
     if !vals.iter().all(|v| v.is_finite()) {
         return Err(PlanError::NonFinite(*a));
@@ -232,6 +279,8 @@ pub fn plan_action_for(
     } else {
         cfg.jaw_open
     };
+    let holds_in_place = a.grasp && a.dx == 0.0 && a.dy == 0.0 && a.dtheta_deg == 0.0;
+    let lift = if holds_in_place { 0.0 } else { cfg.lift_m };
     let sp = |t: Vector3<f64>, r: UnitQuaternion<f64>, jaw: f64| Setpoint {
         translation: t,
         rotation: r,
@@ -244,9 +293,9 @@ pub fn plan_action_for(
         ),
         ("grasp", sp(grasp, r_grasp, cfg.jaw_open)),
         ("grasp", sp(grasp, r_grasp, jaw_hold)),
-        ("lift", sp(grasp + up * cfg.lift_m, r_grasp, jaw_hold)),
-        ("move", sp(place + up * cfg.lift_m, r_grasp, jaw_hold)),
-        ("rotate", sp(place + up * cfg.lift_m, r_moved, jaw_hold)),
+        ("lift", sp(grasp + up * lift, r_grasp, jaw_hold)),
+        ("move", sp(place + up * lift, r_grasp, jaw_hold)),
+        ("rotate", sp(place + up * lift, r_moved, jaw_hold)),
         ("lower", sp(place, r_moved, jaw_hold)),
         ("release", sp(place, r_moved, cfg.jaw_open)),
         (
@@ -266,37 +315,56 @@ pub fn plan_action_for(
             });
         }
     }
-    // Fastest profile of each segment, then one common stretch to the duration.
-    let mut fastest = [Trapezoid {
-        duration: 0.0,
-        ramp: 0.0,
-    }; 10];
-    let mut from = arm.home;
-    for (k, (_, w)) in waypoints.iter().enumerate() {
-        fastest[k] = fastest_profile(&from, w, cfg);
-        from = *w;
+    Ok(waypoints)
+}
+
+/// The fastest time of each phase within the limits, starting from `home`.
+fn phase_times(
+    w: &[(&'static str, Setpoint); PHASES],
+    home: &Setpoint,
+    cfg: &MotionConfig,
+) -> [f64; PHASES] {
+    let mut out = [0.0; PHASES];
+    let mut from = *home;
+    for (k, (_, p)) in w.iter().enumerate() {
+        out[k] = fastest_profile(&from, p, cfg).duration;
+        from = *p;
     }
-    let t_min: f64 = fastest.iter().map(|p| p.duration).sum();
+    out
+}
+
+/// Times the waypoints: phase k takes `phase[k]`, all stretched by one factor so the
+/// whole lasts `duration` (never faster than `phase`, which is within the limits).
+fn schedule(
+    w: &[(&'static str, Setpoint); PHASES],
+    home: &Setpoint,
+    cfg: &MotionConfig,
+    phase: &[f64; PHASES],
+    duration: f64,
+) -> Result<Planned, PlanError> {
+    let t_min: f64 = phase.iter().sum();
     let stretch = if t_min > 0.0 && duration > t_min {
         duration / t_min
     } else {
         1.0
     };
     let mut traj = Trajectory::default();
-    let mut from = arm.home;
-    for (k, (_, w)) in waypoints.iter().enumerate() {
-        let profile = if stretch > 1.0 {
-            refit(&from, w, cfg, fastest[k].duration * stretch)
+    let mut from = *home;
+    for (k, (_, p)) in w.iter().enumerate() {
+        let own = fastest_profile(&from, p, cfg);
+        let want = phase[k] * stretch;
+        let profile = if want > own.duration + 1e-12 {
+            refit(&from, p, cfg, want)
         } else {
-            fastest[k]
+            own
         };
         traj.segments
             .push(Segment {
-                target: *w,
+                target: *p,
                 profile,
             })
             .map_err(|_| PlanError::TooManySegments)?;
-        from = *w;
+        from = *p;
     }
     Ok(Planned {
         trajectory: traj,

@@ -120,6 +120,13 @@ impl Jaw {
         runs(self.held.iter().map(|h| h.0), gap)
     }
 
+    /// The grip gives: the held strands slide out of the closed fingers (the pull on
+    /// them exceeded what the grip holds). The jaw stays closed and grasps nothing more
+    /// until it opens.
+    pub(crate) fn slip(&mut self) {
+        self.held.clear();
+    }
+
     /// Holding something (the fingers closed on at least one strand).
     pub fn is_holding(&self) -> bool {
         self.captured_at.is_some()

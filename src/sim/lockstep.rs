@@ -1,0 +1,255 @@
+//! The host's real servo loop in lockstep with the HIL rig, on virtual time.
+//!
+//! Every tick: the clock advances one period, both simulated PSMs handle the datagrams
+//! the host sent and publish state, the cable world steps whole frames up to now with
+//! each jaw following its arm, then the host's [`Servo::tick`] runs exactly as it does
+//! on its own thread against a real dVRK. Nothing here waits on the wall clock, so a
+//! trial is a pure function of its seed and much faster than real time.
+
+use std::time::Duration;
+
+use untangle_hil::pins::{RigPins, SimPin};
+use untangle_hil::rig::{Mount, Rig, RigEvents};
+use untangle_hil::robot::config::StreamerConfig;
+use untangle_hil::robot::link::{PipeEnd, pipe};
+use untangle_hil::robot::psm::PsmParams;
+use untangle_hil::robot::server::{ArmServer, ServerOptions};
+use untangle_hil::world::{Arm as WorldArm, World, WorldError};
+
+use crate::clock::{Clock, VirtualClock};
+use crate::dvrk::servo::{ArmId, Event, Fault, Phase, Request, Servo, ServoConfig, ServoHandle};
+use crate::dvrk::transport::{ArmPort, Link, PortOptions};
+use crate::motion::trajectory::{Setpoint, Trajectory};
+
+/// Why the lockstep rig could not go on.
+#[derive(Debug, thiserror::Error)]
+pub enum LockstepError {
+    #[error("servo configuration: {0}")]
+    Config(#[from] crate::dvrk::servo::ServoConfigError),
+    #[error("the simulated world refused a step: {0}")]
+    World(#[from] WorldError),
+    #[error("bring-up did not finish within {0:?} of simulated time")]
+    BringUp(Duration),
+    #[error("a trajectory did not finish within {0:?} of simulated time")]
+    Timeout(Duration),
+    #[error("the servo loop refused the request: {0}")]
+    Refused(String),
+    #[error("streamer configuration: {0}")]
+    Streamer(String),
+}
+
+/// How a commanded motion ended.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Motion {
+    /// Both arms finished their trajectories.
+    Done,
+    /// The servo loop latched a fault and held the arms.
+    Faulted(Fault),
+    /// The caller's check stopped the motion early (e.g. the referee saw a collision).
+    Stopped,
+}
+
+/// The in-process addresses of the two arms and the host's ports.
+const ROBOT: [&str; 2] = ["127.0.0.2:5001", "127.0.0.2:5002"];
+const HOST: [&str; 2] = ["127.0.0.1:48051", "127.0.0.1:48052"];
+
+fn world_arm(id: ArmId) -> WorldArm {
+    match id {
+        ArmId::Psm1 => WorldArm::Left,
+        ArmId::Psm2 => WorldArm::Right,
+    }
+}
+
+/// The servo loop and the rig, stepped together.
+pub struct Lockstep<L: Link> {
+    servo: Servo<L, SimPin, SimPin>,
+    handle: ServoHandle,
+    rig: Rig<PipeEnd>,
+    pins: RigPins,
+    clock: VirtualClock,
+    period: Duration,
+}
+
+impl<L: Link> Lockstep<L> {
+    /// A rig around `world` with the default mounts, on `clock` (virtual time starting
+    /// now); `wrap` turns each host-side pipe end into the servo's link (the identity, or
+    /// a recording wrapper that stamps datagrams with the same clock).
+    pub fn new(
+        world: World,
+        config: ServoConfig,
+        clock: VirtualClock,
+        mut wrap: impl FnMut(ArmId, PipeEnd) -> L,
+    ) -> Result<Self, LockstepError> {
+        let streamer = StreamerConfig::parse(
+            include_str!("../../docs/streamerPSM1.json"),
+            "docs/streamerPSM1.json",
+        )
+        .map_err(|e| LockstepError::Streamer(e.to_string()))?;
+        let addr = |s: &str| s.parse().expect("constant socket address");
+        let mut servers = Vec::with_capacity(2);
+        let mut ports = Vec::with_capacity(2);
+        for (i, id) in ArmId::ALL.into_iter().enumerate() {
+            let (host_end, robot_end) = pipe(addr(HOST[i]), addr(ROBOT[i]), 256);
+            let options = ServerOptions {
+                arm: id.name().into(),
+                // Homing at the dVRK's speed would spend simulated seconds for nothing.
+                params: PsmParams {
+                    move_speed: [2.0, 2.0, 0.5, 4.0, 4.0, 4.0],
+                    ..PsmParams::default()
+                },
+                ..ServerOptions::default()
+            };
+            servers.push(ArmServer::new(streamer.clone(), options, robot_end));
+            ports.push(ArmPort::new(
+                wrap(id, host_end),
+                PortOptions {
+                    peer: Some(addr(ROBOT[i])),
+                    require_sequence: true,
+                    ..PortOptions::default()
+                },
+            ));
+        }
+        let pins = RigPins::default();
+        let [p1, p2]: [ArmPort<L>; 2] = ports.try_into().ok().expect("two ports");
+        let (servo, handle) =
+            Servo::new(config, [p1, p2], pins.estop.clone(), pins.enable.clone())?;
+        let [s1, s2]: [ArmServer<PipeEnd>; 2] = servers.try_into().ok().expect("two servers");
+        let mounts = [
+            Mount::default_for(WorldArm::Left),
+            Mount::default_for(WorldArm::Right),
+        ];
+        Ok(Self {
+            servo,
+            handle,
+            rig: Rig::new(world, [s1, s2], mounts),
+            pins,
+            period: config.period(),
+            clock,
+        })
+    }
+
+    pub fn world(&self) -> &World {
+        self.rig.world()
+    }
+
+    pub fn rig(&self) -> &Rig<PipeEnd> {
+        &self.rig
+    }
+
+    pub fn now(&self) -> Duration {
+        self.clock.now()
+    }
+
+    pub fn pins(&self) -> &RigPins {
+        &self.pins
+    }
+
+    pub fn mount(&self, id: ArmId) -> &Mount {
+        self.rig.mount(world_arm(id))
+    }
+
+    pub fn setpoint(&self, id: ArmId) -> Option<Setpoint> {
+        self.servo.setpoint(id)
+    }
+
+    pub fn servo(&self) -> &Servo<L, SimPin, SimPin> {
+        &self.servo
+    }
+
+    /// The jaw events since the last call (the referee reads them after every motion).
+    pub fn take_events(&mut self) -> RigEvents {
+        self.rig.take_events()
+    }
+
+    /// One tick: rig first (it answers what was sent last tick), then the host.
+    fn tick(&mut self) -> Result<Vec<Event>, LockstepError> {
+        self.clock.advance(self.period);
+        let now = self.clock.now();
+        self.rig.step(now)?;
+        self.servo.tick(now);
+        Ok(self.handle.events.try_iter().collect())
+    }
+
+    /// Enables and homes both arms (the dVRK's operating states, over the protocol).
+    pub fn bring_up(&mut self) -> Result<(), LockstepError> {
+        for id in ArmId::ALL {
+            self.send(Request::BringUp(id))?;
+        }
+        let limit = Duration::from_secs(60);
+        let start = self.now();
+        while self.now() - start < limit {
+            self.tick()?;
+            if ArmId::ALL
+                .iter()
+                .all(|&a| self.servo.phase(a) == Phase::Ready)
+            {
+                return Ok(());
+            }
+        }
+        Err(LockstepError::BringUp(limit))
+    }
+
+    fn send(&self, r: Request) -> Result<(), LockstepError> {
+        self.handle
+            .requests
+            .send(r)
+            .map_err(|e| LockstepError::Refused(e.to_string()))
+    }
+
+    /// Follows one trajectory per arm (`None`: that arm holds) until both are done, the
+    /// servo faults, or `stop` (asked after every tick) says to stop — then both arms
+    /// hold where they are.
+    pub fn follow(
+        &mut self,
+        plan: [Option<Trajectory>; 2],
+        mut stop: impl FnMut(&Self) -> bool,
+    ) -> Result<Motion, LockstepError> {
+        let mut pending = [false; 2];
+        let mut longest = 0.0f64;
+        for (id, t) in ArmId::ALL.into_iter().zip(plan) {
+            if let Some(t) = t {
+                longest = longest.max(t.duration());
+                pending[id.index()] = true;
+                self.send(Request::Follow(id, t))?;
+            }
+        }
+        // Generous: the safety clamps may slow a trajectory down, never by this much.
+        let limit = Duration::from_secs_f64(2.0 * longest + 5.0);
+        let start = self.now();
+        while pending.iter().any(|&p| p) {
+            if self.now() - start > limit {
+                return Err(LockstepError::Timeout(limit));
+            }
+            for e in self.tick()? {
+                match e {
+                    Event::TrajectoryDone(id) => pending[id.index()] = false,
+                    Event::Faulted(f) => return Ok(Motion::Faulted(f)),
+                    Event::Refused(r) => return Err(LockstepError::Refused(format!("{r:?}"))),
+                    _ => {}
+                }
+            }
+            if stop(self) {
+                for id in ArmId::ALL {
+                    self.send(Request::Stop(id))?;
+                }
+                self.tick()?;
+                return Ok(Motion::Stopped);
+            }
+        }
+        Ok(Motion::Done)
+    }
+
+    /// Keeps ticking for `seconds` with the arms holding (the cable settles, the arms'
+    /// lag dies out) before a picture is taken.
+    pub fn dwell(&mut self, seconds: f64) -> Result<Option<Fault>, LockstepError> {
+        let end = self.now() + Duration::from_secs_f64(seconds);
+        while self.now() < end {
+            for e in self.tick()? {
+                if let Event::Faulted(f) = e {
+                    return Ok(Some(f));
+                }
+            }
+        }
+        Ok(None)
+    }
+}

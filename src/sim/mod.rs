@@ -1,0 +1,27 @@
+//! The closed loop on the HIL rig: the product end to end, deterministic and faster than
+//! real time.
+//!
+//! - [`setup`]: the host's configuration for the rig (calibration from touch points,
+//!   home poses, Eq. 5's gripper pixels, the servo's workspace boxes).
+//! - [`lockstep`]: the real servo loop and the simulated arms stepped together on
+//!   virtual time.
+//! - [`oracle`]: perfect HULK / LOKI / SPiDERMan answers from the world's ground truth.
+//! - [`perceive`]: one decision's perception, learned or oracle, for the paper's four
+//!   policies.
+//! - [`trial`]: one trial, decision by decision, scored by the HIL referee.
+//! - [`run`]: a trial with its flight log and pictures; the scene of each trial index.
+//! - [`frames`]: annotated PNGs and the GIF.
+//! - [`table`]: the paper's Table I.
+//! - [`replay`]: re-runs perception and the chart on a flight log and compares.
+
+pub mod frames;
+pub mod lockstep;
+pub mod oracle;
+pub mod perceive;
+pub mod replay;
+pub mod run;
+pub mod setup;
+pub mod table;
+#[cfg(test)]
+mod tests;
+pub mod trial;

@@ -1,0 +1,308 @@
+//! One decision's perception: the grasps the next primitive needs and, after a
+//! primitive, the chart's observation — from the learned models or from the oracle.
+//!
+//! The policy decides the grasps' source (Sec. VI-A): with LOKI (HL, HLS) each keypoint
+//! is refined and LOKI gives its angle; without (H, HS) the keypoint is used as found and
+//! the analytic angles of Sec. IV-B apply (Node Deletion: atan2(p_pull − p_hold) and +90°;
+//! Reidemeister, Re-Pose and the far hold point: across the first principal component of
+//! the cable mask around the point).
+
+use std::collections::VecDeque;
+
+use image::RgbImage;
+use rand_chacha::ChaCha8Rng;
+use serde::Serialize;
+use untangle_statechart::{Observation, State};
+
+use super::oracle::{self, Truth};
+use crate::perception::config::ContourConfig;
+use crate::perception::spiderman::denser;
+use crate::perception::{
+    ContourAnalysis, DensityHistory, DensityKey, DensityModel, LearnedPerception, Perceive,
+    PerceptionError, Px, contour, grasp, image_to_nchw,
+};
+use crate::planner::{Grasp, Needs};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SeeError {
+    #[error(transparent)]
+    Perception(#[from] PerceptionError),
+    #[error("oracle perception needs the HIL world's ground truth, and there is none")]
+    NoTruth,
+    #[error("perception mode `{0}`: expected learned or oracle")]
+    Mode(String),
+    #[error("the cable contour is needed ({0}) and none was found")]
+    NoContour(&'static str),
+}
+
+/// Which perception a run uses, as recorded in its flight log (replay rebuilds it).
+#[derive(Clone, Debug, PartialEq, Serialize, serde::Deserialize)]
+pub struct SourceSpec {
+    /// `learned` or `oracle`.
+    pub mode: String,
+    /// Standard deviation of the oracle's keypoint noise (px).
+    pub oracle_noise: f64,
+    /// Directory of the learned models.
+    pub models: std::path::PathBuf,
+}
+
+impl SourceSpec {
+    /// The perception for one trial; the oracle's noise is seeded with `seed`.
+    pub fn build(&self, seed: u64) -> Result<Source, SeeError> {
+        match self.mode.as_str() {
+            "oracle" => Ok(Source::Oracle {
+                noise_px: self.oracle_noise,
+                rng: <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed),
+            }),
+            "learned" => {
+                let cfg = crate::perception::ModelConfig::default().with_dir(&self.models);
+                Ok(Source::Learned {
+                    perception: LearnedPerception::load(&cfg)?,
+                    density: crate::perception::load_density_model(&cfg)?,
+                })
+            }
+            other => Err(SeeError::Mode(other.to_string())),
+        }
+    }
+}
+
+/// Where keypoints and density verdicts come from (one per trial, so size is no concern).
+#[allow(clippy::large_enum_variant)]
+pub enum Source {
+    Learned {
+        perception: LearnedPerception,
+        density: Box<dyn DensityModel>,
+    },
+    Oracle {
+        /// Standard deviation of the pixel noise added to every oracle keypoint.
+        noise_px: f64,
+        rng: ChaCha8Rng,
+    },
+}
+
+impl Source {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Source::Learned { .. } => "learned",
+            Source::Oracle { .. } => "oracle",
+        }
+    }
+}
+
+/// What one decision saw: every keypoint found and the grasps handed to the planner.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct Seen {
+    /// Named raw keypoints (HULK or oracle, or the contour's points).
+    pub keypoints: Vec<(&'static str, [f64; 2])>,
+    /// The grasps in the order the planner takes them.
+    #[serde(skip)]
+    pub grasps: Vec<Grasp>,
+    /// The grasps as (name, x, y, θ°), for the log and the annotated frames.
+    pub grasp_log: Vec<(&'static str, [f64; 3])>,
+    pub contour: Option<ContourAnalysis>,
+}
+
+impl Seen {
+    fn push(&mut self, name: &'static str, raw: Px, g: Grasp) {
+        self.keypoints.push((name, [raw.x, raw.y]));
+        self.grasp_log
+            .push((name, [g.point.x, g.point.y, g.theta_deg]));
+        self.grasps.push(g);
+    }
+}
+
+/// Perception for the control loop.
+pub struct Eyes {
+    pub source: Source,
+    pub contour: ContourConfig,
+    /// Learned SPiDERMan: I_ref and the post-Node-Deletion history.
+    history: DensityHistory,
+    reference: Option<DensityKey>,
+    /// Oracle SPiDERMan: densities after each Node Deletion, newest first (≤ 6).
+    densities: VecDeque<f64>,
+}
+
+impl Eyes {
+    pub fn new(source: Source, contour: ContourConfig) -> Self {
+        Self {
+            source,
+            contour,
+            history: DensityHistory::new(),
+            reference: None,
+            densities: VecDeque::with_capacity(6),
+        }
+    }
+
+    /// Sets I_ref (Eq. 4) from an image of a knot-free cable with one crossing.
+    pub fn set_reference(&mut self, frame: &RgbImage) -> Result<(), SeeError> {
+        if let Source::Learned { density, .. } = &mut self.source {
+            let key = density.prepare(&image_to_nchw(frame))?;
+            self.history.set_reference(key.clone());
+            self.reference = Some(key);
+        }
+        Ok(())
+    }
+
+    fn analytic_angle(&self, frame: &RgbImage, p: Px) -> f64 {
+        let mask = contour::cable_mask(frame, &self.contour);
+        grasp::reidemeister_angle(&mask, p, self.contour.pca_radius).unwrap_or(0.0)
+    }
+
+    /// Refines `points` with LOKI (or the oracle's LOKI), or gives them analytic angles.
+    fn refine(
+        &mut self,
+        frame: &RgbImage,
+        truth: Option<&Truth>,
+        points: &[Px],
+        loki: bool,
+    ) -> Result<Vec<Grasp>, SeeError> {
+        if !loki {
+            return Ok(points
+                .iter()
+                .map(|&p| Grasp {
+                    point: p,
+                    theta_deg: self.analytic_angle(frame, p),
+                })
+                .collect());
+        }
+        match &mut self.source {
+            Source::Learned { perception, .. } => Ok(perception
+                .refine(frame, points)?
+                .into_iter()
+                .map(|r| Grasp {
+                    point: r.point,
+                    theta_deg: r.theta_deg,
+                })
+                .collect()),
+            Source::Oracle { .. } => {
+                let t = truth.ok_or(SeeError::NoTruth)?;
+                Ok(points
+                    .iter()
+                    .map(|&p| {
+                        let (q, th) = oracle::refine(&t.projection, p);
+                        Grasp {
+                            point: q,
+                            theta_deg: th,
+                        }
+                    })
+                    .collect())
+            }
+        }
+    }
+
+    /// HULK's four keypoints (left, right, pull, hold), learned or oracle (with noise).
+    fn keypoints(&mut self, frame: &RgbImage, truth: Option<&Truth>) -> Result<[Px; 4], SeeError> {
+        match &mut self.source {
+            Source::Learned { perception, .. } => {
+                let k = perception.keypoints(frame)?;
+                Ok([k.left.point, k.right.point, k.pull.point, k.hold.point])
+            }
+            Source::Oracle { noise_px, rng } => {
+                let t = truth.ok_or(SeeError::NoTruth)?;
+                let l = &t.labels;
+                let px = |p: [f64; 2]| Px::new(p[0], p[1]);
+                // No next Node Deletion (no under-crossing from the right end): the
+                // endpoints stand in, as a network must answer something.
+                let (pull, hold) = l
+                    .oracle
+                    .map(|o| (px(o.pull), px(o.hold)))
+                    .unwrap_or((px(l.endpoints.right), px(l.endpoints.left)));
+                let mut out = [px(l.endpoints.left), px(l.endpoints.right), pull, hold];
+                for p in &mut out {
+                    *p = oracle::jitter(*p, *noise_px, rng);
+                }
+                Ok(out)
+            }
+        }
+    }
+
+    /// The grasps the primitive needs (`needs`), with LOKI or analytic angles.
+    pub fn grasps(
+        &mut self,
+        needs: Needs,
+        frame: &RgbImage,
+        truth: Option<&Truth>,
+        loki: bool,
+    ) -> Result<Seen, SeeError> {
+        let mut seen = Seen::default();
+        match needs {
+            Needs::Endpoints => {
+                let [l, r, _, _] = self.keypoints(frame, truth)?;
+                let g = self.refine(frame, truth, &[l, r], loki)?;
+                seen.push("left", l, g[0]);
+                seen.push("right", r, g[1]);
+            }
+            Needs::PullHold => {
+                let [_, _, pull, hold] = self.keypoints(frame, truth)?;
+                let mut g = self.refine(frame, truth, &[pull, hold], loki)?;
+                if !loki {
+                    // Sec. IV-B: θ_pull = atan2(p_pull − p_hold), θ_hold = θ_pull + 90°.
+                    let (tp, th) = grasp::node_deletion_angles(pull, hold);
+                    g[0].theta_deg = tp;
+                    g[1].theta_deg = th;
+                }
+                seen.push("pull", pull, g[0]);
+                seen.push("hold", hold, g[1]);
+            }
+            Needs::Centre | Needs::FarPoint(_) => {
+                let c = contour::analyse(frame, &self.contour)
+                    .map_err(|_| SeeError::NoContour("p̂_c or the far hold point"))?;
+                let (name, p) = match needs {
+                    Needs::FarPoint(untangle_statechart::Arm::Right) => ("far_right", c.far_right),
+                    Needs::FarPoint(untangle_statechart::Arm::Left) => ("far_left", c.far_left),
+                    _ => ("centre", c.center),
+                };
+                let g = self.refine(frame, truth, &[p], loki)?;
+                seen.push(name, p, g[0]);
+                seen.contour = Some(c);
+            }
+            Needs::Nothing | Needs::Done => {}
+        }
+        Ok(seen)
+    }
+
+    /// The chart's observation after `completed` finished, from the frame taken with both
+    /// arms home: Eq. 5 and Eq. 6 from the contour; Eq. 3 and Eq. 4 from SPiDERMan
+    /// (after a Node Deletion the frame joins the history; `untangled` after Reidemeister
+    /// and Node Deletion, the chart's untangling moves).
+    pub fn observe(
+        &mut self,
+        completed: State,
+        frame: &RgbImage,
+        truth: Option<&Truth>,
+    ) -> Result<(Observation, Option<ContourAnalysis>), SeeError> {
+        let analysis = contour::analyse(frame, &self.contour).ok();
+        let mut o = Observation {
+            wedged: analysis.as_ref().and_then(|a| a.wedged.map(Into::into)),
+            // No cable in view at all: it has left the workspace.
+            leaving_workspace: analysis.as_ref().is_none_or(|a| a.leaving_workspace),
+            ..Observation::default()
+        };
+        let untangling = matches!(completed, State::Reidemeister | State::NodeDeletion);
+        match &mut self.source {
+            Source::Learned { density, .. } => {
+                let key = density.prepare(&image_to_nchw(frame))?;
+                if completed == State::NodeDeletion {
+                    let d = self.history.record(density.as_mut(), key)?;
+                    o.untangled = d.untangled.unwrap_or(false);
+                    o.denser_than_prev = d.denser_than_prev.unwrap_or(false);
+                    o.denser_than_5_ago = d.denser_than_5_ago.unwrap_or(false);
+                } else if untangling && let Some(r) = &self.reference {
+                    o.untangled = denser(density.as_mut(), r, &key)?;
+                }
+            }
+            Source::Oracle { .. } => {
+                let t = truth.ok_or(SeeError::NoTruth)?;
+                let now = t.labels.density;
+                if completed == State::NodeDeletion {
+                    self.densities.push_front(now);
+                    self.densities.truncate(6);
+                    o.denser_than_prev = self.densities.get(1).is_some_and(|&p| now > p);
+                    o.denser_than_5_ago = self.densities.get(5).is_some_and(|&p| now > p);
+                }
+                o.untangled = untangling && t.labels.untangled;
+            }
+        }
+        Ok((o, analysis))
+    }
+}

@@ -1,0 +1,222 @@
+//! Replay: re-runs perception and the chart on a flight log's recorded frames and checks
+//! that every decision and every transition comes out exactly as recorded.
+//!
+//! The log holds, in order: the trial (`/sim/trial`: scene, policy, perception), then per
+//! picture the camera frame and the cable's ground truth (`/hil/cable`, for the oracle),
+//! a decision (`/perception/decision`) on each frame the chart acts on, and after each
+//! primitive the transition (`/chart/transition`) taken on the next frame.
+
+use std::path::Path;
+
+use image::RgbImage;
+use nalgebra::Point3;
+use serde_json::Value;
+use untangle_hil::world::{World, WorldParams};
+use untangle_statechart::{Chart, Fault, Halt, Observation, PaperPolicy, Policy, State};
+
+use super::oracle::Truth;
+use super::perceive::{Eyes, SourceSpec};
+use super::run::{TOPIC_CABLE, TOPIC_DECISION, TOPIC_TRANSITION, TOPIC_TRIAL, transition_json};
+use super::setup::Setup;
+use crate::planner;
+use crate::record::{IMAGE_TOPIC, RecordError, read};
+
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    #[error(transparent)]
+    Record(#[from] RecordError),
+    #[error("flight log {path}: {what}")]
+    Log { path: String, what: String },
+}
+
+/// The first place where the replay disagrees with the log.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Divergence {
+    /// Which decision or transition (0-based) and its topic.
+    pub index: usize,
+    pub topic: &'static str,
+    pub recorded: Value,
+    pub replayed: Value,
+}
+
+/// What a replay checked.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ReplayReport {
+    pub decisions: usize,
+    pub transitions: usize,
+    pub divergence: Option<Divergence>,
+}
+
+fn json_of(data: &[u8]) -> Option<Value> {
+    serde_json::from_slice(data).ok()
+}
+
+/// Replays `path`.
+pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
+    let bad = |what: String| ReplayError::Log {
+        path: path.display().to_string(),
+        what,
+    };
+    let messages = read(path)?;
+    let trial = messages
+        .iter()
+        .find(|m| m.topic == TOPIC_TRIAL)
+        .and_then(|m| json_of(&m.data))
+        .ok_or_else(|| {
+            bad(format!(
+                "no {TOPIC_TRIAL} message: not a `untangle sim` log"
+            ))
+        })?;
+    let source: SourceSpec = serde_json::from_value(trial["perception"].clone())
+        .map_err(|e| bad(format!("{TOPIC_TRIAL}: perception: {e}")))?;
+    let spec = &trial["spec"];
+    let seed = spec["seed"]
+        .as_u64()
+        .ok_or_else(|| bad(format!("{TOPIC_TRIAL}: no seed")))?;
+    let policy = spec["policy"]
+        .as_str()
+        .and_then(PaperPolicy::from_name)
+        .ok_or_else(|| bad(format!("{TOPIC_TRIAL}: no policy")))?;
+    let max_actions = spec["max_actions"]
+        .as_u64()
+        .and_then(|v| u32::try_from(v).ok())
+        .ok_or_else(|| bad(format!("{TOPIC_TRIAL}: no max_actions")))?;
+    let setup = Setup::hil().map_err(|e| bad(format!("calibration: {e}")))?;
+    let mut eyes = Eyes::new(
+        source
+            .build(seed)
+            .map_err(|e| bad(format!("perception: {e}")))?,
+        setup.contour.clone(),
+    );
+    let policy = Policy {
+        max_actions,
+        ..Policy::paper(policy)
+    };
+    let mut chart = Chart::new(policy);
+    let mut frame: Option<RgbImage> = None;
+    let mut truth: Option<Truth> = None;
+    let (mut decisions, mut transitions) = (0usize, 0usize);
+    let mut faulted = false;
+    for m in &messages {
+        match m.topic.as_str() {
+            t if t == IMAGE_TOPIC => {
+                let img = m.compressed_image()?;
+                let decoded = image::load_from_memory(&img.data)
+                    .map_err(|e| bad(format!("frame {}: {e}", m.sequence)))?;
+                frame = Some(decoded.to_rgb8());
+            }
+            TOPIC_CABLE => {
+                let v = json_of(&m.data).ok_or_else(|| bad("bad cable message".into()))?;
+                let pts: Vec<Point3<f64>> = v["points"]
+                    .as_array()
+                    .map(|a| {
+                        a.iter()
+                            .filter_map(|p| {
+                                Some(Point3::new(p[0].as_f64()?, p[1].as_f64()?, p[2].as_f64()?))
+                            })
+                            .collect()
+                    })
+                    .unwrap_or_default();
+                truth = World::with_cable(WorldParams::default(), &pts)
+                    .ok()
+                    .and_then(|w| Truth::of(&w, &setup.camera));
+            }
+            TOPIC_DECISION => {
+                let recorded = json_of(&m.data).ok_or_else(|| bad("bad decision".into()))?;
+                let f = frame
+                    .as_ref()
+                    .ok_or_else(|| bad("a decision before any frame".into()))?;
+                let state = chart.state();
+                let seen = eyes.grasps(planner::needs(state), f, truth.as_ref(), policy.loki);
+                faulted = seen.is_err();
+                let replayed = serde_json::json!({
+                    "state": format!("{state:?}"),
+                    "seen": seen.map(|s| serde_json::to_value(s).unwrap_or_default()).unwrap_or_default(),
+                });
+                let want = serde_json::json!({
+                    "state": recorded["state"],
+                    "seen": if faulted { Value::Null } else { recorded["seen"].clone() },
+                });
+                if replayed != want {
+                    return Ok(ReplayReport {
+                        decisions,
+                        transitions,
+                        divergence: Some(Divergence {
+                            index: decisions,
+                            topic: TOPIC_DECISION,
+                            recorded: want,
+                            replayed,
+                        }),
+                    });
+                }
+                decisions += 1;
+            }
+            TOPIC_TRANSITION => {
+                let recorded = json_of(&m.data).ok_or_else(|| bad("bad transition".into()))?;
+                let f = frame
+                    .as_ref()
+                    .ok_or_else(|| bad("a transition before any frame".into()))?;
+                let state = chart.state();
+                // A recorded fault (servo, planner) is an input to the chart, not a
+                // perception result: replay takes it from the log.
+                let recorded_fault = recorded["observation"]["fault"].as_str().is_some();
+                let obs = if recorded_fault || faulted {
+                    Observation {
+                        fault: Some(Halt::Fault(fault_named(
+                            recorded["observation"]["fault"].as_str().unwrap_or(""),
+                        ))),
+                        ..Observation::default()
+                    }
+                } else {
+                    eyes.observe(state, f, truth.as_ref())
+                        .map(|(o, _)| o)
+                        .unwrap_or(Observation {
+                            fault: Some(Halt::Fault(Fault::InferenceFailed)),
+                            ..Observation::default()
+                        })
+                };
+                let t = recorded["t"].as_f64().unwrap_or(0.0);
+                let record = chart.step(&obs);
+                let replayed = transition_json(t, &record, &obs);
+                if replayed != recorded {
+                    return Ok(ReplayReport {
+                        decisions,
+                        transitions,
+                        divergence: Some(Divergence {
+                            index: transitions,
+                            topic: TOPIC_TRANSITION,
+                            recorded,
+                            replayed,
+                        }),
+                    });
+                }
+                transitions += 1;
+                if matches!(chart.state(), State::Done { .. }) {
+                    break;
+                }
+            }
+            _ => {}
+        }
+    }
+    Ok(ReplayReport {
+        decisions,
+        transitions,
+        divergence: None,
+    })
+}
+
+fn fault_named(s: &str) -> Fault {
+    if s.contains("RobotFault") {
+        Fault::RobotFault
+    } else if s.contains("EStop") {
+        Fault::EStop
+    } else if s.contains("LinkLost") {
+        Fault::LinkLost
+    } else if s.contains("CameraLost") {
+        Fault::CameraLost
+    } else if s.contains("Watchdog") {
+        Fault::Watchdog
+    } else {
+        Fault::InferenceFailed
+    }
+}
