@@ -8,12 +8,14 @@
 //! - [`dvrk`]: the dVRK command channel: wire protocol, safety, servo loop.
 //! - [`motion`]: calibration, action tuple → trajectories.
 //! - [`alloc_count`]: the counting allocator that proves the servo tick allocates nothing.
+//! - [`dataset`]: training data for the models from the HIL world (issue 6).
 //! - [`perception`]: HULK, LOKI, SPiDERMan on tract and the contour analytics.
 //! - [`record`]: the flight recorder (MCAP) and reading a log back for replay.
 
 pub mod alloc_count;
 pub mod chart_io;
 pub mod clock;
+pub mod dataset;
 pub mod dvrk;
 pub mod motion;
 pub mod perception;

@@ -5,6 +5,7 @@ mod bench_perception;
 mod bench_servo;
 mod calibrate;
 mod chart;
+mod dataset;
 mod dvrk;
 mod hil;
 mod hil_robot;
@@ -34,6 +35,8 @@ enum Command {
     Calibrate(calibrate::CalibrateArgs),
     /// The dVRK link: bring-up diagnostics of a real or simulated arm.
     Dvrk(dvrk::DvrkArgs),
+    /// Training data from the HIL world: HULK scenes, LOKI crops, SPiDERMan pairs.
+    Dataset(dataset::DatasetArgs),
     /// Closed-loop trials on the HIL rig, scored as the paper's Table I.
     Sim(sim::SimArgs),
     /// Re-runs perception and the chart on a flight log and checks every decision.
@@ -55,6 +58,7 @@ pub fn run() -> ExitCode {
         Command::Sim(args) => sim::run(args),
         Command::Replay(args) => replay::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Dataset(args) => dataset::run(args),
         Command::Calibrate(args) => calibrate::run(args),
         Command::Dvrk(args) => dvrk::run(args),
         Command::Hil(args) => hil::run(args),

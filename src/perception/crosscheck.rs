@@ -18,7 +18,7 @@ use super::inference::{Inference, InputSpec, Tensor, TractModel};
 use super::{hulk, loki};
 
 /// `Some(())` if python3 can import `modules`; panics under CI, skips (None) otherwise.
-fn python_with(modules: &str) -> Option<()> {
+pub(crate) fn python_with(modules: &str) -> Option<()> {
     let ok = Command::new("python3")
         .args(["-c", &format!("import {modules}")])
         .output()
@@ -52,9 +52,21 @@ fn read_f32(path: &Path) -> Vec<f32> {
         .collect()
 }
 
-/// Runs `model` in tract and in onnxruntime on the same seeded inputs.
+/// Runs fixture `file` in tract and in onnxruntime on the same seeded inputs.
 fn compare_with_ort(file: &str, spec: &InputSpec, shapes: &[Vec<usize>], seed: u64) {
-    let path = fixtures().join(file);
+    compare_path_with_ort(&fixtures().join(file), spec, shapes, seed);
+}
+
+/// Runs the model at `path` in tract and in onnxruntime on the same seeded inputs (also
+/// used on the shipped models, src/dataset/model_tests.rs).
+pub(crate) fn compare_path_with_ort(
+    path: &Path,
+    spec: &InputSpec,
+    shapes: &[Vec<usize>],
+    seed: u64,
+) {
+    let file = path.file_name().unwrap().to_string_lossy().to_string();
+    let path = path.to_path_buf();
     let mut m = TractModel::load(&path, spec).unwrap();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let inputs: Vec<Tensor> = shapes

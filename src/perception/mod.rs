@@ -27,7 +27,7 @@ pub mod loki;
 pub mod spiderman;
 
 #[cfg(test)]
-mod crosscheck;
+pub(crate) mod crosscheck;
 #[cfg(test)]
 mod fixture_tests;
 

@@ -1,0 +1,57 @@
+//! `untangle dataset hulk|loki|spiderman --n N --seed S --out DIR`: training data from the
+//! HIL world (issue 6; format in models/README.md). Prints the throughput (scenes/s), the
+//! figure that sizes N on this machine.
+
+use anyhow::{Context, Result};
+use clap::Args;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Instant;
+use untangle::dataset::{DatasetKind, EpisodeConfig, write_dataset};
+
+#[derive(Args, Debug)]
+pub struct DatasetArgs {
+    /// Which model's data: hulk (scenes), loki (crops) or spiderman (scenes + pairs).
+    kind: DatasetKind,
+    /// Items to write: scenes for hulk/spiderman, crops for loki.
+    #[arg(long)]
+    n: usize,
+    /// Dataset seed: world seeds are seed·10⁶ + episode, looks and crops drawn from it.
+    #[arg(long)]
+    seed: u64,
+    /// Output directory (created).
+    #[arg(long)]
+    out: PathBuf,
+    /// Oracle Node Deletions recorded after each initial knot (partly loosened states).
+    #[arg(long, default_value_t = 3)]
+    steps: usize,
+}
+
+pub fn run(a: DatasetArgs) -> Result<ExitCode> {
+    let start = Instant::now();
+    let cfg = EpisodeConfig {
+        seed: a.seed,
+        steps: a.steps,
+    };
+    let n = a.n;
+    let summary = write_dataset(a.kind, n, cfg, &a.out, |done| {
+        eprint!("\r{done}/{n}");
+    })
+    .with_context(|| format!("writing the {:?} dataset to {}", a.kind, a.out.display()))?;
+    eprintln!();
+    let secs = start.elapsed().as_secs_f64();
+    println!(
+        "{}: {} items from {} states of {} episodes in {secs:.1} s ({:.2} states/s); \
+         skipped scenes per tier 1-4: {:?}; failed node deletions: {}; pairs: {}; knots: {}",
+        summary.kind,
+        summary.items,
+        summary.states,
+        summary.episodes,
+        summary.states as f64 / secs,
+        summary.skipped_per_tier,
+        summary.failed_node_deletions,
+        summary.pairs,
+        summary.knots.join(", ")
+    );
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,220 @@
+//! The shipped models (models/*.onnx, issue 6): tract loads each and agrees with
+//! onnxruntime, and a small held-out evaluation on scenes generated here from a dataset
+//! seed no training set used meets the model cards (models/README.md) within a margin.
+
+use super::{EpisodeConfig, Episodes, State, wrap180};
+use crate::perception::Tensor;
+use crate::perception::crosscheck::{compare_path_with_ort, python_with};
+use crate::perception::spiderman::{EmbeddingModel, denser};
+use crate::perception::{
+    LearnedPerception, ModelConfig, Perceive, Px, hulk, image_to_nchw, load_density_model, loki,
+};
+use std::path::PathBuf;
+
+/// Dataset seed of the held-out scenes: training used seeds 1 and 2, the cards' held-out
+/// sets 900 and 901 (world seeds are seed·10⁶ + episode, so the ranges are disjoint).
+const HELDOUT_SEED: u64 = 977;
+
+fn models() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("models")
+}
+
+fn config() -> ModelConfig {
+    ModelConfig::default().with_dir(&models())
+}
+
+#[test]
+fn shipped_models_load_in_tract_and_agree_with_onnxruntime() {
+    // Loading is checked even without Python: the runtime's own shape checks at load.
+    let cfg = config();
+    LearnedPerception::load(&cfg).expect("hulk.onnx + loki.onnx load");
+    load_density_model(&cfg).expect("spiderman models load");
+    if python_with("numpy, onnxruntime").is_none() {
+        return;
+    }
+    let frame = vec![1, 3, 480, 640];
+    let m = models();
+    compare_path_with_ort(
+        &m.join("hulk.onnx"),
+        &hulk::input_spec(),
+        std::slice::from_ref(&frame),
+        11,
+    );
+    compare_path_with_ort(
+        &m.join("loki.onnx"),
+        &loki::input_spec(),
+        &[vec![1, 3, 200, 200]],
+        12,
+    );
+    compare_path_with_ort(
+        &m.join("spiderman_embed.onnx"),
+        &EmbeddingModel::embed_spec(),
+        std::slice::from_ref(&frame),
+        13,
+    );
+    let d = crate::perception::spiderman::EmbeddingModel::embedding_dim(
+        &mut crate::perception::TractModel::load(
+            &m.join("spiderman_embed.onnx"),
+            &EmbeddingModel::embed_spec(),
+        )
+        .unwrap(),
+    )
+    .unwrap();
+    compare_path_with_ort(
+        &m.join("spiderman_compare.onnx"),
+        &EmbeddingModel::compare_spec(d),
+        &[vec![1, 2 * d]],
+        14,
+    );
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    assert!(!v.is_empty());
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn dist(a: Px, b: [f64; 2]) -> f64 {
+    ((a.x - b[0]).powi(2) + (a.y - b[1]).powi(2)).sqrt()
+}
+
+/// Distance from `p` to the cable's centre line (frame px).
+fn to_centreline(p: Px, poly: &[[f64; 2]]) -> f64 {
+    poly.windows(2)
+        .map(|w| {
+            let (a, b) = (w[0], w[1]);
+            let ab = [b[0] - a[0], b[1] - a[1]];
+            let l2 = (ab[0] * ab[0] + ab[1] * ab[1]).max(1e-12);
+            let t = (((p.x - a[0]) * ab[0] + (p.y - a[1]) * ab[1]) / l2).clamp(0.0, 1.0);
+            dist(p, [a[0] + t * ab[0], a[1] + t * ab[1]])
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn in_frame(p: [f64; 2]) -> bool {
+    (0.0..640.0).contains(&p[0]) && (0.0..480.0).contains(&p[1])
+}
+
+fn heldout_states(want: usize) -> Vec<State> {
+    let mut eps = Episodes::new(EpisodeConfig {
+        seed: HELDOUT_SEED,
+        steps: 2,
+    })
+    .unwrap();
+    let mut states = Vec::new();
+    for _ in 0..12 {
+        states.extend(eps.next_episode().unwrap());
+        if states.len() >= want {
+            break;
+        }
+    }
+    assert!(
+        states.len() >= want,
+        "only {} held-out states",
+        states.len()
+    );
+    states
+}
+
+/// Held-out figures the cards report (models/README.md), with the margin a sample of a
+/// few scenes needs (pull/hold errors are broad, hence + 10 px on their medians).
+/// Raising a card's figure here means the model got worse.
+///
+/// HULK's endpoint errors are bimodal (right, ~3 px, or on the wrong end/strand), so the
+/// test checks the rate within 8 px, robust on a few scenes, rather than the median.
+const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.54;
+const HULK_PULL_MEDIAN_PX: f64 = 34.3;
+const HULK_HOLD_MEDIAN_PX: f64 = 29.3;
+const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
+const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
+const SPIDERMAN_PAIR_ACCURACY: f64 = 0.83;
+
+#[test]
+fn shipped_models_meet_their_cards_on_held_out_scenes() {
+    let states = heldout_states(16);
+    let cfg = config();
+    let mut p = LearnedPerception::load(&cfg).unwrap();
+    let mut density = load_density_model(&cfg).unwrap();
+    let (mut ends, mut pulls, mut holds) = (vec![], vec![], vec![]);
+    let (mut angles, mut lines) = (vec![], vec![]);
+    let mut keys = Vec::new();
+    for (i, s) in states.iter().enumerate() {
+        let frame: Tensor = image_to_nchw(&s.image);
+        keys.push(density.prepare(&frame).unwrap());
+        // As the cards: HULK on scenes whose keypoints are all in view (an oracle pull
+        // can push part of the cable out of the frame), LOKI on keypoints in view.
+        let pts = [Some(s.left), Some(s.right), s.pull, s.hold];
+        if pts.iter().flatten().all(|c| in_frame(c.px)) {
+            let k = p.keypoints(&s.image).unwrap();
+            ends.push(dist(k.left.point, s.left.px));
+            ends.push(dist(k.right.point, s.right.px));
+            if let (Some(pull), Some(hold)) = (s.pull, s.hold) {
+                pulls.push(dist(k.pull.point, pull.px));
+                holds.push(dist(k.hold.point, hold.px));
+            }
+        }
+        // LOKI from points offset from the truth as HULK's errors are (±8 px).
+        let mut truth = vec![s.left, s.right];
+        truth.extend(s.pull);
+        truth.extend(s.hold);
+        truth.retain(|t| in_frame(t.px));
+        let o = if i % 2 == 0 { 8.0 } else { -8.0 };
+        let starts: Vec<Px> = truth
+            .iter()
+            .enumerate()
+            .map(|(j, t)| {
+                let (dx, dy) = if j % 2 == 0 { (o, 0.0) } else { (0.0, o) };
+                Px::new(t.px[0] + dx, t.px[1] + dy)
+            })
+            .collect();
+        for (r, t) in p.refine(&s.image, &starts).unwrap().iter().zip(&truth) {
+            let d = (r.theta_deg - wrap180(90.0 + t.beta_deg)).abs();
+            angles.push(d.min(180.0 - d));
+            lines.push(to_centreline(r.point, &s.polyline));
+        }
+    }
+    let (mut right, mut pairs) = (0, 0);
+    for (si, ki) in states.iter().zip(&keys) {
+        for (sj, kj) in states.iter().zip(&keys) {
+            let dd = si.truth.density - sj.truth.density;
+            if dd.abs() <= 0.05 {
+                continue;
+            }
+            pairs += 1;
+            right += usize::from(denser(density.as_mut(), ki, kj).unwrap() == (dd > 0.0));
+        }
+    }
+    let acc = right as f64 / pairs.max(1) as f64;
+    let (e, pu, ho) = (median(ends.clone()), median(pulls), median(holds));
+    let (a, l) = (median(angles), median(lines));
+    eprintln!(
+        "held-out ({} states): HULK endpoints {e:.1} px, pull {pu:.1} px, hold {ho:.1} px; \
+         LOKI angle {a:.1}°, centre line {l:.2} px; SPiDERMan {right}/{pairs} = {acc:.2}",
+        states.len()
+    );
+    let within = ends.iter().filter(|d| **d <= 8.0).count() as f64 / ends.len() as f64;
+    assert!(
+        within >= HULK_ENDPOINT_WITHIN_8PX - 0.25,
+        "HULK endpoints within 8 px: {within:.2} (median {e:.1} px)"
+    );
+    assert!(
+        pu <= HULK_PULL_MEDIAN_PX * 1.5 + 10.0,
+        "HULK pull {pu:.1} px"
+    );
+    assert!(
+        ho <= HULK_HOLD_MEDIAN_PX * 1.5 + 10.0,
+        "HULK hold {ho:.1} px"
+    );
+    assert!(a <= LOKI_ANGLE_MEDIAN_DEG * 1.5 + 3.0, "LOKI angle {a:.1}°");
+    assert!(
+        l <= LOKI_CENTRELINE_MEDIAN_PX * 1.5 + 0.5,
+        "LOKI centre line {l:.2} px"
+    );
+    assert!(pairs >= 10, "{pairs} pairs");
+    assert!(acc >= SPIDERMAN_PAIR_ACCURACY - 0.15, "SPiDERMan {acc:.2}");
+}
