@@ -192,12 +192,12 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
     let acc = right as f64 / pairs.max(1) as f64;
     let (e, pu, ho) = (median(ends.clone()), median(pulls), median(holds));
     let (a, l) = (median(angles), median(lines));
+    let within = ends.iter().filter(|d| **d <= 8.0).count() as f64 / ends.len() as f64;
     eprintln!(
-        "held-out ({} states): HULK endpoints {e:.1} px, pull {pu:.1} px, hold {ho:.1} px; \
+        "held-out ({} states): HULK endpoints {e:.1} px ({within:.2} within 8 px), pull {pu:.1} px, hold {ho:.1} px; \
          LOKI angle {a:.1}°, centre line {l:.2} px; SPiDERMan {right}/{pairs} = {acc:.2}",
         states.len()
     );
-    let within = ends.iter().filter(|d| **d <= 8.0).count() as f64 / ends.len() as f64;
     assert!(
         within >= HULK_ENDPOINT_WITHIN_8PX - 0.25,
         "HULK endpoints within 8 px: {within:.2} (median {e:.1} px)"
