@@ -69,6 +69,9 @@ pub struct Verdict {
     /// The arms whose jaws were wedged at the end.
     pub wedged: Vec<Arm>,
     pub reachable: f64,
+    /// The physics failed during the trial (strands passed through each other): the end
+    /// state is not physical, so the trial is neither a success nor a failure.
+    pub void: bool,
     /// Why, in words.
     pub detail: String,
 }
@@ -143,6 +146,18 @@ pub fn verdict(
     ending: Ending,
     stopped_for: Option<&str>,
 ) -> Verdict {
+    verdict_with(world, camera, ending, stopped_for, false)
+}
+
+/// [`verdict`], void when the strands interpenetrated at any time (`penetrated`): the
+/// referee does not score a trial whose physics failed.
+pub fn verdict_with(
+    world: &World,
+    camera: &Camera,
+    ending: Ending,
+    stopped_for: Option<&str>,
+    penetrated: bool,
+) -> Verdict {
     let proj = Projection::new(world.cable_points(), world.cable_radius(), camera);
     let (crossings, knotted) = match &proj {
         Some(p) => (CrossingGraph::of(p).crossing_count(), is_knotted(p)),
@@ -186,6 +201,18 @@ pub fn verdict(
             Ending::Fault | Ending::Stopped => (false, None, "host fault".to_string()),
         }
     };
+    if penetrated {
+        return Verdict {
+            success: false,
+            failure: None,
+            crossings,
+            knotted,
+            wedged,
+            reachable,
+            void: true,
+            detail: "VOID: strands passed through each other (physics failure)".into(),
+        };
+    }
     Verdict {
         success,
         failure,
@@ -193,6 +220,7 @@ pub fn verdict(
         knotted,
         wedged,
         reachable,
+        void: false,
         detail,
     }
 }
@@ -230,6 +258,11 @@ mod tests {
         assert!(!f.success && f.failure.is_none());
         let a = verdict(&w, &cam, Ending::Stopped, Some("the jaws collided"));
         assert_eq!(a.failure, Some(Failure::A));
+        // Strands that passed through each other void the trial, whatever the end state.
+        let v = verdict_with(&w, &cam, Ending::Untangled, None, true);
+        assert!(v.void && !v.success && v.failure.is_none(), "{v:?}");
+        // A straight cable's nodes are never close: no penetration.
+        assert!(crate::rig::node_gap(&w, 4) > crate::rig::PENETRATION_GAP);
     }
 
     #[test]

@@ -133,7 +133,7 @@ pub struct Rig<T: RobotTransport> {
 }
 
 /// What happened to the jaws since the events were last taken (the referee's input).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct RigEvents {
     /// The jaws' bodies overlapped (failure A).
     pub jaw_collision: bool,
@@ -143,7 +143,29 @@ pub struct RigEvents {
     pub max_strands_held: [usize; 2],
     /// A command was outside the arm's reach and was clamped.
     pub out_of_reach: [bool; 2],
+    /// Two cable nodes far apart along the cable came closer than the cable's radius: the
+    /// strands interpenetrated deeply (the solver let one pass through the other), so the
+    /// knot's topology after this is not physical.
+    pub penetration: bool,
+    /// The smallest such node distance seen, over the cable diameter.
+    pub min_gap: f64,
 }
+
+/// Smallest distance between cable nodes more than `skip` apart along the cable, over the
+/// cable's diameter (cheap: nodes, not segments, so it runs every frame).
+pub fn node_gap(world: &World, skip: usize) -> f64 {
+    let p = world.cable_points();
+    let mut best = f64::INFINITY;
+    for i in 0..p.len() {
+        for q in p.iter().skip(i + skip + 1) {
+            best = best.min((p[i] - q).norm_squared());
+        }
+    }
+    best.sqrt() / (2.0 * world.cable_radius())
+}
+
+/// Below this node gap (in diameters) the strands interpenetrate by more than half.
+pub const PENETRATION_GAP: f64 = 0.5;
 
 impl<T: RobotTransport> Rig<T> {
     /// `arms[0]` is the left arm (PSM1), `arms[1]` the right (PSM2).
@@ -160,7 +182,10 @@ impl<T: RobotTransport> Rig<T> {
             world_time: Duration::ZERO,
             frame,
             yaw,
-            events: RigEvents::default(),
+            events: RigEvents {
+                min_gap: f64::INFINITY,
+                ..RigEvents::default()
+            },
         }
     }
 
@@ -215,6 +240,11 @@ impl<T: RobotTransport> Rig<T> {
     }
 
     fn note_events(&mut self) {
+        // Nodes closer than this along the cable are neighbours of one strand.
+        let skip = 4;
+        let gap = node_gap(&self.world, skip);
+        self.events.min_gap = self.events.min_gap.min(gap);
+        self.events.penetration |= gap < PENETRATION_GAP;
         for arm in Arm::BOTH {
             let (i, e) = (index(arm), self.world.events(arm));
             self.events.jaw_collision |= e.jaw_collision;
@@ -226,7 +256,13 @@ impl<T: RobotTransport> Rig<T> {
 
     /// The jaw events accumulated since the last call, and a fresh start.
     pub fn take_events(&mut self) -> RigEvents {
-        std::mem::take(&mut self.events)
+        std::mem::replace(
+            &mut self.events,
+            RigEvents {
+                min_gap: f64::INFINITY,
+                ..RigEvents::default()
+            },
+        )
     }
 }
 

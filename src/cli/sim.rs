@@ -186,6 +186,8 @@ fn print_single(r: &untangle::sim::trial::TrialReport, log: &Path, frames: Optio
         r.spec.seed,
         if v.success {
             "SUCCESS".to_string()
+        } else if v.void {
+            "VOID (HIL physics failure, not scored)".to_string()
         } else {
             format!(
                 "FAILURE {}",

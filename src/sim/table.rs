@@ -23,6 +23,9 @@ pub struct Cell {
     pub failures: [u32; 5],
     /// Failed trials with a host fault the paper has no letter for.
     pub host_faults: u32,
+    /// Trials the referee did not score: the HIL physics failed (strands passed through
+    /// each other). Counted in `trials`, never as successes.
+    pub void: u32,
 }
 
 /// The median of `v` (the mean of the middle two for an even count), `None` if empty.
@@ -52,7 +55,9 @@ impl Cell {
 
     pub fn add(&mut self, r: &TrialReport) {
         self.trials += 1;
-        if r.verdict.success {
+        if r.verdict.void {
+            self.void += 1;
+        } else if r.verdict.success {
             self.successes += 1;
             self.node_deletions.push(r.node_deletions);
             self.recovery.push(r.recovery);
@@ -79,6 +84,7 @@ impl Cell {
             "median_total": median(&self.total),
             "failures": {"A": f[0], "B": f[1], "C": f[2], "D": f[3], "E": f[4]},
             "host_faults": self.host_faults,
+            "void": self.void,
         })
     }
 }
@@ -99,12 +105,12 @@ fn fmt_median(m: Option<f64>) -> String {
 pub fn to_text(cells: &[Cell]) -> String {
     let mut out = String::new();
     out.push_str(
-        "tier  policy  perception  success      ND   recovery  total   A  B  C  D  E  fault\n",
+        "tier  policy  perception  success      ND   recovery  total   A  B  C  D  E  fault  void\n",
     );
     for c in cells {
         let f = &c.failures;
         out.push_str(&format!(
-            "{:<5} {:<7} {:<11} {:>2}/{:<2} {:>4.0}%  {:>4} {:>9} {:>6}  {:>2} {:>2} {:>2} {:>2} {:>2} {:>5}\n",
+            "{:<5} {:<7} {:<11} {:>2}/{:<2} {:>4.0}%  {:>4} {:>9} {:>6}  {:>2} {:>2} {:>2} {:>2} {:>2} {:>5} {:>5}\n",
             c.tier,
             c.policy,
             c.perception,
@@ -120,6 +126,7 @@ pub fn to_text(cells: &[Cell]) -> String {
             f[3],
             f[4],
             c.host_faults,
+            c.void,
         ));
     }
     out

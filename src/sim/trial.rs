@@ -88,6 +88,8 @@ pub struct TrialReport {
     pub decisions: usize,
     /// Simulated seconds.
     pub sim_seconds: f64,
+    /// Smallest node gap between strands seen during the motions (cable diameters).
+    pub min_gap: f64,
     /// Host faults (servo, planning, perception), in words.
     pub faults: Vec<String>,
 }
@@ -197,6 +199,7 @@ pub fn run<L: Link>(
     let mut stopped_for: Option<String> = None;
     let (mut node_deletions, mut recovery, mut reidemeister) = (0u32, 0u32, 0u32);
     let mut decisions = 0usize;
+    let (mut penetrated, mut min_gap) = (false, f64::INFINITY);
     let mut frame = renderer.render_world(rig.world(), &look)?;
     log.world(rig.world().cable_points());
     log.frame(rig.now().as_secs_f64(), &frame);
@@ -261,6 +264,8 @@ pub fn run<L: Link>(
                 e.jaw_collision || f.jaw_collision
             })?;
             let events = rig.take_events();
+            penetrated |= events.penetration;
+            min_gap = min_gap.min(events.min_gap);
             match motion {
                 Motion::Faulted(f) => {
                     faults.push(format!("servo: {:?}", f.kind));
@@ -331,7 +336,16 @@ pub fn run<L: Link>(
             _ => Ending::Fault,
         }
     };
-    let verdict = referee::verdict(rig.world(), &setup.camera, ending, stopped_for.as_deref());
+    let settle_events = rig.take_events();
+    penetrated |= settle_events.penetration;
+    min_gap = min_gap.min(settle_events.min_gap);
+    let verdict = referee::verdict_with(
+        rig.world(),
+        &setup.camera,
+        ending,
+        stopped_for.as_deref(),
+        penetrated,
+    );
     Ok(TrialReport {
         spec,
         outcome: format!("{:?}", chart.state()),
@@ -341,6 +355,7 @@ pub fn run<L: Link>(
         total: reidemeister + node_deletions + recovery,
         decisions,
         sim_seconds: rig.now().as_secs_f64(),
+        min_gap,
         faults,
     })
 }
