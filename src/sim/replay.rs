@@ -117,7 +117,13 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                             .collect()
                     })
                     .unwrap_or_default();
-                truth = World::with_cable(WorldParams::default(), &pts)
+                // Generated cables keep the default segment length but may be longer
+                // than the default node count (tight knots that do not fit 15 cm).
+                let mut params = WorldParams::default();
+                let seg = params.cable.length / (params.cable.nodes - 1) as f64;
+                params.cable.nodes = pts.len();
+                params.cable.length = seg * pts.len().saturating_sub(1) as f64;
+                truth = World::with_cable(params, &pts)
                     .ok()
                     .and_then(|w| Truth::of(&w, &setup.camera));
             }
