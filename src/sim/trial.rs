@@ -264,6 +264,15 @@ pub fn run<L: Link>(
                 e.jaw_collision || f.jaw_collision
             })?;
             let events = rig.take_events();
+            if events.penetration && !penetrated {
+                log.fault(
+                    rig.now().as_secs_f64(),
+                    &format!(
+                        "HIL physics: strands interpenetrated during {state:?} (node gap {:.2} diameters)",
+                        events.min_gap
+                    ),
+                );
+            }
             penetrated |= events.penetration;
             min_gap = min_gap.min(events.min_gap);
             match motion {
