@@ -152,6 +152,16 @@ struct Table {
     up: Unit<Vector3<f64>>,
 }
 
+/// The table point seen at pixel (x, y) in the arm's base frame and the table's up
+/// direction there, from the calibration.
+pub fn table_point_and_up(
+    calib: &ArmCalibration,
+    x: f64,
+    y: f64,
+) -> Result<(Vector3<f64>, Vector3<f64>), PlanError> {
+    table_frame(calib, x, y).map(|(p, t)| (p, t.up.into_inner()))
+}
+
 fn table_frame(calib: &ArmCalibration, x: f64, y: f64) -> Result<(Vector3<f64>, Table), PlanError> {
     let at = |u: f64, v: f64| calib.pixel_to_base(u, v).ok_or(PlanError::OffTable(u, v));
     let p0 = at(x, y)?;

@@ -143,11 +143,6 @@ impl Eyes {
         Ok(())
     }
 
-    fn analytic_angle(&self, frame: &RgbImage, p: Px) -> f64 {
-        let mask = contour::cable_mask(frame, &self.contour);
-        grasp::reidemeister_angle(&mask, p, self.contour.pca_radius).unwrap_or(0.0)
-    }
-
     /// Refines `points` with LOKI (or the oracle's LOKI), or gives them analytic angles.
     fn refine(
         &mut self,
@@ -157,11 +152,14 @@ impl Eyes {
         loki: bool,
     ) -> Result<Vec<Grasp>, SeeError> {
         if !loki {
+            // One mask for all the points of the decision.
+            let mask = contour::cable_mask(frame, &self.contour);
+            let radius = self.contour.pca_radius;
             return Ok(points
                 .iter()
                 .map(|&p| Grasp {
                     point: p,
-                    theta_deg: self.analytic_angle(frame, p),
+                    theta_deg: grasp::reidemeister_angle(&mask, p, radius).unwrap_or(0.0),
                 })
                 .collect());
         }

@@ -11,7 +11,7 @@ use untangle_hil::world::Arm as WorldArm;
 
 use crate::dvrk::servo::ServoConfig;
 use crate::motion::calib::{ArmCalibration, CalibError, Correspondence, fit};
-use crate::motion::plan::{ArmSetup, MotionConfig};
+use crate::motion::plan::{ArmSetup, MotionConfig, table_point_and_up};
 use crate::motion::trajectory::{Setpoint, WorkspaceBox};
 use crate::perception::Px;
 use crate::perception::config::ContourConfig;
@@ -73,13 +73,11 @@ impl Setup {
             jaw: motion.jaw_open,
         }; 2];
         for i in 0..2 {
-            let on_table = calib[i]
-                .pixel_to_base(w[i][0], w[i][1])
-                .ok_or(CalibError::Fit {
+            let (on_table, up) =
+                table_point_and_up(&calib[i], w[i][0], w[i][1]).map_err(|e| CalibError::Fit {
                     arm: ["PSM1", "PSM2"][i].into(),
-                    what: "w_l / w_r is on the calibration's horizon".into(),
+                    what: format!("w_l / w_r: {e}"),
                 })?;
-            let up = table_up(&calib[i], w[i]);
             home[i].translation = on_table + up * HOME_HEIGHT;
             // Tool z (the shaft, towards the tip) straight down the table normal.
             home[i].rotation = UnitQuaternion::rotation_between(&Vector3::z(), &(-up))
@@ -140,17 +138,6 @@ impl Setup {
             workspace: self.workspace[i],
         }
     }
-}
-
-/// The table's up direction in an arm's base frame, from the calibration.
-fn table_up(c: &ArmCalibration, at: [f64; 2]) -> Vector3<f64> {
-    let p = |u: f64, v: f64| c.pixel_to_base(u, v).unwrap_or_default();
-    let p0 = p(at[0], at[1]);
-    let ex = p(at[0] + 1.0, at[1]) - p0;
-    let ey = p(at[0], at[1] + 1.0) - p0;
-    (-ex.cross(&ey))
-        .try_normalize(1e-15)
-        .unwrap_or(Vector3::z())
 }
 
 #[cfg(test)]
