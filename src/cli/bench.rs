@@ -5,6 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Args, Subcommand};
 
+use super::bench_onnx;
 use super::bench_perception;
 use super::bench_servo;
 
@@ -18,6 +19,8 @@ pub struct BenchArgs {
 enum BenchCommand {
     /// Perception latency per model and per decision, tract vs onnxruntime.
     Perception(bench_perception::BenchPerceptionArgs),
+    /// One ONNX model on zero inputs, tract vs onnxruntime (single-layer studies).
+    Onnx(bench_onnx::BenchOnnxArgs),
     /// Servo loop timing: wake-up error percentiles, overruns, allocations per tick.
     Servo(bench_servo::BenchServoArgs),
 }
@@ -25,6 +28,7 @@ enum BenchCommand {
 pub fn run(args: BenchArgs) -> anyhow::Result<ExitCode> {
     match args.command {
         BenchCommand::Perception(a) => bench_perception::run(a),
+        BenchCommand::Onnx(a) => bench_onnx::run(a),
         BenchCommand::Servo(a) => bench_servo::run(a),
     }
 }

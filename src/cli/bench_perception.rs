@@ -61,21 +61,27 @@ struct BenchJson {
     models: Vec<ModelJson>,
 }
 
-struct Stat {
-    median: f64,
-    p90: f64,
+pub(super) struct Stat {
+    pub(super) median: f64,
+    pub(super) p90: f64,
+    /// The fastest run: on a loaded machine the least disturbed by preemption.
+    pub(super) min: f64,
 }
 
-fn stats(mut ms: Vec<f64>) -> Stat {
+pub(super) fn stats(mut ms: Vec<f64>) -> Stat {
     ms.sort_by(f64::total_cmp);
     let n = ms.len();
     Stat {
         median: ms[n / 2],
         p90: ms[((n * 9) / 10).min(n - 1)],
+        min: ms[0],
     }
 }
 
-fn time<F: FnMut() -> anyhow::Result<()>>(iters: usize, mut f: F) -> anyhow::Result<Stat> {
+pub(super) fn time<F: FnMut() -> anyhow::Result<()>>(
+    iters: usize,
+    mut f: F,
+) -> anyhow::Result<Stat> {
     for _ in 0..3 {
         f()?;
     }
@@ -150,8 +156,14 @@ fn measure(
 
 const ORT_BENCH: &str = include_str!("ort_bench.py");
 
-/// onnxruntime's (median, p90) for one model, or `None` when onnxruntime is absent.
-fn ort_time(m: &Measured, iters: usize, threads: usize) -> anyhow::Result<Option<Stat>> {
+/// onnxruntime's (median, p90) for the model at `path` on zero inputs of `shapes`, or
+/// `None` when Python's onnxruntime is absent.
+pub(super) fn ort_time(
+    path: &Path,
+    shapes: &[Vec<usize>],
+    iters: usize,
+    threads: usize,
+) -> anyhow::Result<Option<Stat>> {
     let probe = Command::new("python3")
         .args(["-c", "import numpy, onnxruntime"])
         .output();
@@ -160,10 +172,10 @@ fn ort_time(m: &Measured, iters: usize, threads: usize) -> anyhow::Result<Option
     }
     let mut cmd = Command::new("python3");
     cmd.args(["-c", ORT_BENCH])
-        .arg(&m.path)
+        .arg(path)
         .arg(iters.to_string())
         .arg(threads.to_string());
-    for s in &m.shapes {
+    for s in shapes {
         let dims: Vec<String> = s.iter().map(|d| d.to_string()).collect();
         cmd.arg(dims.join("x"));
     }
@@ -171,7 +183,7 @@ fn ort_time(m: &Measured, iters: usize, threads: usize) -> anyhow::Result<Option
     if !out.status.success() {
         bail!(
             "onnxruntime on {}: {}",
-            m.path.display(),
+            path.display(),
             String::from_utf8_lossy(&out.stderr)
         );
     }
@@ -183,6 +195,7 @@ fn ort_time(m: &Measured, iters: usize, threads: usize) -> anyhow::Result<Option
     Ok(Some(Stat {
         median: f("median_ms")?,
         p90: f("p90_ms")?,
+        min: f("min_ms")?,
     }))
 }
 
@@ -297,7 +310,10 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
 
     let mut rows = Vec::new();
     for m in &measured {
-        rows.push((m, ort_time(m, args.iters, args.ort_threads)?));
+        rows.push((
+            m,
+            ort_time(&m.path, &m.shapes, args.iters, args.ort_threads)?,
+        ));
     }
     if args.json {
         let out = BenchJson {

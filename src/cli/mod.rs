@@ -1,6 +1,7 @@
 //! Command-line interface. One file per subcommand; this file only dispatches.
 
 mod bench;
+mod bench_onnx;
 mod bench_perception;
 mod bench_servo;
 mod calibrate;

@@ -1,7 +1,7 @@
 """Times one ONNX model in onnxruntime for `untangle bench perception`.
 
 argv: MODEL ITERS THREADS SHAPE [SHAPE ...] (SHAPE like 1x3x480x640); prints
-{"median_ms": .., "p90_ms": ..}. Inputs are zeros: latency does not depend on them.
+{"median_ms": .., "p90_ms": .., "min_ms": ..}. Inputs are zeros: latency does not depend on them.
 """
 import json
 import sys
@@ -25,5 +25,5 @@ for _ in range(iters):
     sess.run(None, feeds)
     times.append((time.perf_counter() - t0) * 1000.0)
 times.sort()
-print(json.dumps({"median_ms": times[len(times) // 2],
+print(json.dumps({"median_ms": times[len(times) // 2], "min_ms": times[0],
                   "p90_ms": times[min(len(times) - 1, (len(times) * 9) // 10)]}))
