@@ -2,6 +2,11 @@
 //! loop (real clock, its own thread) against two simulated PSMs served in-process on
 //! their own threads, following trajectories, and reports the wake-up error of each
 //! tick (p50/p99/p99.9/max), overruns and allocations per tick.
+//!
+//! Before the loop it measures the platform's floor in the same command: a thread with
+//! the same scheduling and clock that wakes at each deadline and does nothing. The loop
+//! cannot wake more precisely than that thread, so when the floor's tail is above the
+//! goal (a shared VM's vCPU stalls), the loop's tail is the platform's, not the code's.
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
@@ -12,9 +17,9 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 use untangle::alloc_count;
-use untangle::clock::MonotonicClock;
-use untangle::dvrk::realtime::RealTime;
-use untangle::dvrk::runner;
+use untangle::clock::{Clock, MonotonicClock};
+use untangle::dvrk::realtime::{self, RealTime};
+use untangle::dvrk::runner::{self, ErrorHistogram};
 use untangle::dvrk::servo::{ArmId, Event, Request, Servo, ServoConfig};
 use untangle::dvrk::transport::{ArmPort, PortOptions};
 use untangle::motion::trajectory::{Segment, Setpoint, Trajectory, Trapezoid};
@@ -48,9 +53,60 @@ pub struct BenchServoArgs {
     /// Pin the servo thread to this CPU.
     #[arg(long)]
     cpu: Option<usize>,
+    /// Seconds of the platform-floor measurement run before the loop (0: none); by
+    /// default as long as the loop's run, at most 10 s.
+    #[arg(long)]
+    baseline_seconds: Option<f64>,
     /// One JSON object instead of text.
     #[arg(long)]
     json: bool,
+}
+
+/// The platform's floor: wake-up error of a thread with the loop's scheduling and clock
+/// (sleep, then spin the last stretch) that does no work at each deadline. It does not
+/// spin the whole period: Linux throttles a real-time thread that never sleeps
+/// (`sched_rt_runtime_us`, 95 % of each second by default), which would measure the
+/// throttle, not the platform.
+struct Floor {
+    wake_error: ErrorHistogram,
+    overruns: u64,
+    ticks: u64,
+}
+
+fn measure_floor<C: Clock + 'static>(
+    rate_hz: f64,
+    seconds: f64,
+    rt: RealTime,
+    clock: C,
+) -> Result<Floor> {
+    let period = Duration::from_secs_f64(1.0 / rate_hz);
+    let ticks = (seconds * rate_hz).round() as u64;
+    let thread = std::thread::Builder::new()
+        .name("servo-floor".into())
+        .spawn(move || {
+            realtime::apply(&rt);
+            let mut floor = Floor {
+                wake_error: ErrorHistogram::new(10_000),
+                overruns: 0,
+                ticks,
+            };
+            let mut next = clock.now();
+            for _ in 0..ticks {
+                next += period;
+                clock.sleep_until(next);
+                let woke = clock.now();
+                floor.wake_error.record(woke.saturating_sub(next));
+                while woke > next + period {
+                    next += period;
+                    floor.overruns += 1;
+                }
+            }
+            floor
+        })
+        .context("cannot start the floor thread")?;
+    thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the floor thread panicked"))
 }
 
 /// A 1 cm square in the horizontal plane, one side per second.
@@ -84,6 +140,17 @@ pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
         ..ServoConfig::default()
     };
     config.validate()?;
+    let floor_seconds = args.baseline_seconds.unwrap_or(args.seconds.min(10.0));
+    if !(floor_seconds.is_finite() && floor_seconds >= 0.0) {
+        bail!("--baseline-seconds must be zero or positive");
+    }
+    let new_clock = || match args.spin_us {
+        Some(us) => MonotonicClock::with_spin(Duration::from_micros(us)),
+        None => MonotonicClock::adaptive(),
+    };
+    let floor = (floor_seconds > 0.0)
+        .then(|| measure_floor(args.rate, floor_seconds, config.realtime, new_clock()))
+        .transpose()?;
     let streamer = StreamerConfig::parse(
         include_str!("../../docs/streamerPSM1.json"),
         "docs/streamerPSM1.json",
@@ -139,10 +206,7 @@ pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
     });
 
     let ticks = (args.seconds * args.rate).round() as u64;
-    let clock = match args.spin_us {
-        Some(us) => MonotonicClock::with_spin(Duration::from_micros(us)),
-        None => MonotonicClock::adaptive(),
-    };
+    let clock = new_clock();
     let margin = clock.clone();
     let running =
         runner::spawn(servo, clock, Some(ticks)).context("cannot start the servo thread")?;
@@ -198,6 +262,15 @@ pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
         "spin": if args.spin_us.is_some() { "fixed" } else { "adaptive" },
         "spin_margin_us": margin.spin_margin().as_secs_f64() * 1e6,
         "load": args.load,
+        "baseline": floor.as_ref().map(|f| json!({
+            "what": "a thread with the same scheduling and clock waking at each deadline, doing nothing",
+            "ticks": f.ticks,
+            "p50_us": f.wake_error.quantile_us(0.5),
+            "p99_us": f.wake_error.quantile_us(0.99),
+            "p999_us": f.wake_error.quantile_us(0.999),
+            "max_us": f.wake_error.max_us(),
+            "overruns": f.overruns,
+        })),
     });
     if args.json {
         println!("{report}");
@@ -236,6 +309,19 @@ pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
             margin.spin_margin().as_secs_f64() * 1e6
         );
         println!("trajectories started: PSM1 {}, PSM2 {}", sides[0], sides[1]);
+        if let Some(f) = &floor {
+            let e = &f.wake_error;
+            println!(
+                "platform floor (same scheduling and clock, no work, {} ticks): p50 {} µs, p99 {} µs, p99.9 {} µs, max {:.1} µs; {} overruns; loop / floor at p99.9: {:.2}",
+                f.ticks,
+                e.quantile_us(0.5),
+                e.quantile_us(0.99),
+                e.quantile_us(0.999),
+                e.max_us(),
+                f.overruns,
+                h.quantile_us(0.999) / e.quantile_us(0.999).max(1.0)
+            );
+        }
     }
     if !faults.is_empty() {
         eprintln!("faults during the run: {}", faults.join(", "));

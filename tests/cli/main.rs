@@ -2,5 +2,6 @@
 //! all of them: each links the whole crate (tract included), so separate binaries cost
 //! link time in every build.
 
+mod bench;
 mod chart;
 mod perceive;
