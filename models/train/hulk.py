@@ -56,6 +56,53 @@ class HulkNet(nn.Module):
         return self.head(self.d1(torch.cat([up, e1], 1)))  # logits, 60x80
 
 
+class HulkNet2(nn.Module):
+    """The larger HULK (2026-12-15): a U-net over three scales, widths tract runs well
+    (multiples of 16, or 24; /work/notes/tract-shapes.md). With `stem` it reads the frame
+    pooled 2x2 (320x240: the knot's over/under gaps, 1-2 frame px, survive; at 4x4 they
+    do not) through conv 3->c0 stride 2 (160x120); without, the 4x4-pooled 160x120 frame.
+    80x60: conv ->c1 stride 2, conv c1->c1; 40x30: conv c1->c2 stride 2, dilated conv
+    (d 2); 20x15: conv c2->c3 stride 2, dilated convs (d 2, 4), the whole knot's context
+    (Sec. IV-B: pull and hold depend on the knot's crossings, not on local appearance);
+    back up by nearest x2 + concat + 1x1 + 3x3 at 40x30 and at 80x60, 1x1 -> 4 heatmap
+    logits at 80x60 (stride 8)."""
+
+    def __init__(self, c0=16, c1=16, c2=64, c3=96, stem=False, bn=True):
+        super().__init__()
+        self.stem = block(3, c0, 2, bn=bn) if stem else nn.Identity()
+        cin = c0 if stem else 3
+        self.e1 = nn.Sequential(block(cin, c1, 2, bn=bn), block(c1, c1, bn=bn))  # 60x80
+        self.e2 = nn.Sequential(block(c1, c2, 2, bn=bn), block(c2, c2, dil=2, bn=bn))  # 30x40
+        self.e3 = nn.Sequential(block(c2, c3, 2, bn=bn), block(c3, c3, dil=2, bn=bn),
+                                block(c3, c3, dil=4, bn=bn))  # 15x20
+        self.d2 = nn.Sequential(nn.Conv2d(c3 + c2, c2, 1), nn.ReLU(inplace=True),
+                                block(c2, c2, bn=bn))
+        self.d1 = nn.Sequential(nn.Conv2d(c2 + c1, c1, 1), nn.ReLU(inplace=True),
+                                block(c1, c1, bn=bn))
+        self.head = nn.Conv2d(c1, 4, 1)
+
+    def forward(self, x):
+        e1 = self.e1(self.stem(x))
+        e2 = self.e2(e1)
+        e3 = self.e3(e2)
+        d2 = self.d2(torch.cat([F.interpolate(e3, scale_factor=2.0, mode="nearest"), e2], 1))
+        d1 = self.d1(torch.cat([F.interpolate(d2, scale_factor=2.0, mode="nearest"), e1], 1))
+        return self.head(d1)  # logits, 60x80
+
+
+# name -> (net, input pooling k); the pooling is the exported graph's AveragePool(k).
+ARCHS = {"small": (lambda bn: HulkNet(bn=bn), 4),
+         "u3": (lambda bn: HulkNet2(bn=bn), 4),
+         "u3p2": (lambda bn: HulkNet2(c0=16, c1=24, stem=True, bn=bn), 2)}
+
+
+def set_pool(k):
+    """Sets the input pooling (POOL, PW, PH) the loaders, augmentation and export use."""
+    global POOL, PW, PH
+    POOL, PW, PH = k, common.FRAME_W // k, common.FRAME_H // k
+
+
+
 def load_onnx_weights(net, path):
     """Copies an exported HULK's convolutions (BatchNorm folded in) into a bn=False net:
     the graph's Conv nodes are in the order the net registers its Conv2d modules."""
@@ -77,10 +124,10 @@ def load_onnx_weights(net, path):
 
 
 class Exported(nn.Module):
-    def __init__(self, net):
+    def __init__(self, net, pool):
         super().__init__()
         self.net = net
-        self.pool = nn.AvgPool2d(POOL)
+        self.pool = nn.AvgPool2d(pool)
 
     def forward(self, image):
         return torch.sigmoid(self.net(self.pool(image)))
@@ -154,17 +201,64 @@ def decode_endpoints(ml, mr, window):
     return (pb, pa) if pb[0] < pa[0] else (pa, pb)
 
 
+# Pull-hold spacing the labels show (BRUCE's two points of one Node Deletion), image px:
+# 23.6-103.2 px over 490 in-view training states with a move (seed-3 set and s5), median 37.
+PULL_HOLD_MIN_PX = 20.0
+PULL_HOLD_MAX_PX = 110.0
+
+
+def decode_pull_hold(mp, mh, window, dmin=PULL_HOLD_MIN_PX, dmax=PULL_HOLD_MAX_PX):
+    """The runtime's pull/hold rule (src/perception/hulk/pull_hold.rs): of the pairs (a of
+    the pull map, b of the hold map) - each of the strongest local maxima of one with each
+    of the other's, then (the pull peak, the hold map's best cell spaced from it) and (the
+    pull map's best cell spaced from the hold peak, that peak) - whose cell centres are
+    dmin..dmax px apart, the one with the largest mp[a] + mh[b] (the first on a tie); if
+    none is, the pull peak and the hold map's best cell other than it. Each point is
+    soft-argmaxed in its own map; no relabelling (pull and hold are distinct roles)."""
+    rows, cols = mp.shape
+    vv, uu = np.mgrid[0:rows, 0:cols]
+
+    def spaced_from(c):
+        dd = np.hypot(vv - c[0], uu - c[1]) * STRIDE
+        return (dd >= dmin) & (dd <= dmax)
+
+    def best_cell(m, keep):
+        return np.unravel_index(np.argmax(np.where(keep, m, -np.inf)), m.shape) \
+            if keep.any() else None
+
+    pp = np.unravel_index(np.argmax(mp), mp.shape)
+    hp = np.unravel_index(np.argmax(mh), mh.shape)
+    pairs = [(a, b) for a in local_maxima(mp) for b in local_maxima(mh)]
+    for a, b in ((pp, best_cell(mh, spaced_from(pp))), (best_cell(mp, spaced_from(hp)), hp)):
+        if a is not None and b is not None:
+            pairs.append((a, b))
+    best = None
+    for a, b in pairs:
+        dd = np.hypot(a[0] - b[0], a[1] - b[1]) * STRIDE
+        if not dmin <= dd <= dmax:
+            continue
+        sc = mp[a] + mh[b]
+        if best is None or sc > best[0]:
+            best = (sc, a, b)
+    if best is None:
+        a = pp
+        other = np.ones_like(mp, dtype=bool)
+        other[a] = False
+        b = best_cell(mh, other) or a
+    else:
+        _, a, b = best
+    return soft_argmax(mp, *a, window), soft_argmax(mh, *b, window)
+
+
 def decode(h, window=12.0):
     """The runtime's decode (src/perception/hulk.rs): endpoints by decode_endpoints, pull
-    and hold by the first row-major peak and the soft-argmax of max(h, 0) within +-12
-    image px. h: B x 4 x H x W (numpy) -> B x 4 x 2."""
+    and hold by decode_pull_hold (soft-argmax of max(h, 0) within +-12 image px of the
+    chosen cells). h: B x 4 x H x W (numpy) -> B x 4 x 2."""
     b, k = h.shape[:2]
     out = np.zeros((b, k, 2))
     for i in range(b):
         out[i, 0], out[i, 1] = decode_endpoints(h[i, 0], h[i, 1], window)
-        for j in range(2, k):
-            py, px = np.unravel_index(np.argmax(h[i, j]), h[i, j].shape)
-            out[i, j] = soft_argmax(h[i, j], py, px, window)
+        out[i, 2], out[i, 3] = decode_pull_hold(h[i, 2], h[i, 3], window)
     return out
 
 
@@ -203,8 +297,9 @@ def augment(x, pts, gen):
     a[bad] = eye
     new[bad] = pts[bad]
     # The warp runs on the pooled image: scale the translation into pooled pixels. Pooled
-    # pixel q covers frame pixels 4q..4q+3, centre 4q + 1.5: p = 4 q + 1.5.
-    s = torch.tensor([[POOL, 0, 1.5], [0, POOL, 1.5], [0, 0, 1.0]])
+    # pixel q covers frame pixels kq..kq+k-1, centre kq + (k-1)/2.
+    c = (POOL - 1) / 2.0
+    s = torch.tensor([[POOL, 0, c], [0, POOL, c], [0, 0, 1.0]])
     full = torch.cat([a, torch.tensor([0.0, 0, 1.0]).expand(b, 1, 3)], 1)
     ap = (torch.linalg.inv(s) @ full @ s)[:, :2, :]
     x = common.warp(x, ap)
@@ -260,30 +355,62 @@ def segment_dist(poly, p):
     return np.linalg.norm(q - p, axis=1)
 
 
+def load_cache(spec):
+    """`PATH[:N]`: an .npz of pooled scenes written by `cache.py` (x: N x 3 x 120 x 160
+    uint8 = round(255 * pool_u8), pts, has_oracle), its first N rows if N is given (the
+    file is in labels.jsonl order, so a prefix of a growing set is reproducible)."""
+    path, _, n = spec.partition(":")
+    z = np.load(path)
+    k = int(n) if n else len(z["ids"])
+    if k > len(z["ids"]):
+        raise SystemExit(f"{path}: {len(z['ids'])} rows, --cache asks for {k}")
+    if z["x"].shape[2:] != (PH, PW):
+        raise SystemExit(f"{path}: images {z['x'].shape[2:]}, the arch takes {(PH, PW)}")
+    return (torch.from_numpy(z["x"][:k]), torch.from_numpy(z["pts"][:k]),
+            torch.from_numpy(z["has_oracle"][:k]))
+
+
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--data", required=True)
+    ap.add_argument("--data", nargs="*", default=[], help="dataset dirs (labels.jsonl)")
+    ap.add_argument("--cache", nargs="*", default=[], help="cache.py outputs, PATH[:N]")
     ap.add_argument("--val", help="held-out dataset dir (other seed)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", required=True)
+    ap.add_argument("--arch", choices=sorted(ARCHS), default="small")
     ap.add_argument("--epochs", type=int, default=30)
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--minutes", type=float, default=1e9, help="stop training after this")
     ap.add_argument("--init", help="start from this exported HULK's weights (folded form)")
+    ap.add_argument("--resume", help="start from this --ckpt file's weights")
+    ap.add_argument("--ckpt", help="save the weights here after every epoch")
     ap.add_argument("--lr", type=float, default=2e-3, help="one-cycle peak learning rate")
+    ap.add_argument("--eval-every", type=int, default=0, help="held-out figures every N epochs")
     args = ap.parse_args()
+    if not args.data and not args.cache:
+        raise SystemExit("give --data and/or --cache")
     common.setup(args.seed, args.threads)
+    make_net, pool = ARCHS[args.arch]
+    set_pool(pool)
     t = common.Timer()
-    rows, x, pts, has_o = load(args.data)
+    parts = [load(d)[1:] for d in args.data] + [load_cache(c) for c in args.cache]
+    # Pooled images as uint8 (a float copy of thousands of scenes would not fit in RAM).
+    x = torch.cat([p[0] if p[0].dtype == torch.uint8 else
+                   (p[0].float() * 255).round().to(torch.uint8) for p in parts])
+    pts = torch.cat([p[1] for p in parts])
+    has_o = torch.cat([p[2] for p in parts])
     print(f"loaded {len(x)} scenes ({int(has_o.sum())} with an oracle move) in {t}", flush=True)
-    net = HulkNet(bn=args.init is None)
+    net = make_net(args.init is None)
     if args.init:
         load_onnx_weights(net, args.init)
+    if args.resume:
+        net.load_state_dict(torch.load(args.resume))
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)
     steps = args.epochs * ((len(x) + args.batch - 1) // args.batch)
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps)
     gen = torch.Generator().manual_seed(args.seed)
+    val = load(args.val) if args.val else None
     done = 0
     for epoch in range(args.epochs):
         net.train()
@@ -291,7 +418,7 @@ def main():
         tot = 0.0
         for i in range(0, len(x), args.batch):
             idx = perm[i:i + args.batch]
-            xb, pb = augment(x[idx].float(), pts[idx], gen)
+            xb, pb = augment(x[idx].float() / 255.0, pts[idx], gen)
             tg = targets(pb)
             mask = torch.ones(len(idx), 4, 1, 1)
             mask[~has_o[idx], 2:] = 0.0
@@ -306,18 +433,24 @@ def main():
                 sched.step()
             done += 1
             tot += loss.item() * len(idx)
+            if done % 25 == 0:
+                print(f"  step {done}/{steps} loss {loss.item():.4f} ({t})", flush=True)
         print(f"epoch {epoch} loss {tot / len(x):.4f} ({t})", flush=True)
+        if args.ckpt:
+            torch.save(net.state_dict(), args.ckpt)
+        if val and args.eval_every and (epoch + 1) % args.eval_every == 0:
+            r = evaluate(net, val[1], val[2], val[3], val[0])[0]
+            print("  held-out " + json.dumps({k: round(v, 3) for k, v in r.items()}), flush=True)
         if (time.time() - t.t0) / 60 > args.minutes:
             print("time budget reached", flush=True)
             break
-    res = {"train": evaluate(net, x, pts, has_o)[0]}
-    if args.val:
-        vrows, vx, vpts, vo = load(args.val)
-        res["heldout"] = evaluate(net, vx, vpts, vo, vrows)[0]
-    size = common.export(Exported(net), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),
+    res = {"train": evaluate(net, x.float() / 255.0, pts, has_o)[0]}
+    if val:
+        res["heldout"] = evaluate(net, val[1], val[2], val[3], val[0])[0]
+    size = common.export(Exported(net, POOL), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),
                          args.out, ["image"], ["heatmaps"])
     res.update({"bytes": size, "seed": args.seed, "epochs_run": epoch + 1, "train_time": str(t),
-                "data": args.data})
+                "data": args.data + args.cache, "arch": args.arch})
     print(json.dumps(res, indent=1))
     with open(args.out + ".metrics.json", "w") as f:
         json.dump(res, f, indent=1)

@@ -7,7 +7,8 @@
 //! On a symmetric blob the result is its centre exactly. Confidence is the peak value
 //! clamped to [0, 1] (the contract's heatmaps are sigmoid outputs in [0, 1]). The two
 //! endpoint maps are decoded together, so the endpoints are always two distinct points
-//! labelled by pixel x (`decode_endpoints`); pull and hold by their own peaks.
+//! labelled by pixel x (`decode_endpoints`); so are the pull and hold maps, so pull and
+//! hold are two points spaced as one Node Deletion's are (`decode_pull_hold`).
 
 use serde::Serialize;
 
@@ -16,7 +17,9 @@ use super::config::{IMAGE_HEIGHT, IMAGE_WIDTH, Px};
 use super::inference::{Dim, Inference, InferenceError, InputSpec, Tensor, check_output};
 
 mod endpoints;
+mod pull_hold;
 use endpoints::decode_endpoints;
+use pull_hold::decode_pull_hold;
 
 /// The four HULK keypoints, each with its confidence.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize)]
@@ -109,7 +112,7 @@ fn check_shape(model: &dyn Inference, out: &[Tensor]) -> Result<(), InferenceErr
 
 /// Decodes a [1, 4, 480/s, 640/s] heatmap tensor (shape already checked): the endpoints
 /// by `endpoints::decode_endpoints` (two distinct points, left by pixel x), pull and hold
-/// each by its own peak.
+/// by `pull_hold::decode_pull_hold` (a pair spaced as the labels' are).
 pub fn decode(heatmaps: &Tensor, window_px: f64) -> HulkKeypoints {
     let (h, w) = (heatmaps.shape[2], heatmaps.shape[3]);
     let s = IMAGE_WIDTH as usize / w;
@@ -117,11 +120,12 @@ pub fn decode(heatmaps: &Tensor, window_px: f64) -> HulkKeypoints {
     let map = |c: usize| &heatmaps.data[c * plane..(c + 1) * plane];
     let grid = Grid { w, rows: h, s };
     let (left, right) = decode_endpoints(map(0), map(1), grid, window_px);
+    let (pull, hold) = decode_pull_hold(map(2), map(3), grid, window_px);
     HulkKeypoints {
         left,
         right,
-        pull: decode_channel(map(2), w, h, s, window_px),
-        hold: decode_channel(map(3), w, h, s, window_px),
+        pull,
+        hold,
     }
 }
 
@@ -143,8 +147,9 @@ impl Grid {
 }
 
 /// Soft-argmax around the peak of one w×h channel with stride `s`; the first maximum in
-/// row-major order is the peak. Heatmap cell (u, v) covers image pixels
+/// row-major order is the peak (the per-map decode, the tests' reference). Heatmap cell (u, v) covers image pixels
 /// [u·s, (u+1)·s), so its centre is the image point ((u + ½)·s − ½, (v + ½)·s − ½).
+#[cfg(test)]
 fn decode_channel(h: &[f32], w: usize, rows: usize, s: usize, window_px: f64) -> Keypoint {
     let (mut peak_i, mut peak_v) = (0usize, f32::NEG_INFINITY);
     for (i, &v) in h.iter().enumerate() {

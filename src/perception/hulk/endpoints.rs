@@ -61,7 +61,7 @@ pub(super) fn decode_endpoints(
 
 /// The strongest [`ENDPOINT_CANDIDATES`] local maxima of a map (cell indices, strongest
 /// first, ties in row-major order). A NaN cell is never a maximum.
-fn local_maxima(h: &[f32], g: Grid) -> Vec<usize> {
+pub(super) fn local_maxima(h: &[f32], g: Grid) -> Vec<usize> {
     let mut found: Vec<usize> = (0..h.len())
         .filter(|&i| {
             let (u, v) = (i % g.w, i / g.w);
@@ -77,7 +77,7 @@ fn local_maxima(h: &[f32], g: Grid) -> Vec<usize> {
 }
 
 /// The first cell of largest value among those `keep` accepts (None if it accepts none).
-fn argmax(h: &[f32], keep: impl Fn(usize) -> bool) -> Option<usize> {
+pub(super) fn argmax(h: &[f32], keep: impl Fn(usize) -> bool) -> Option<usize> {
     let mut best: Option<usize> = None;
     for (i, &v) in h.iter().enumerate() {
         if keep(i) && best.is_none_or(|b| v > h[b]) {
@@ -152,11 +152,25 @@ mod tests {
         // The pair is (left map at (50, 20), right map at (33, 38)): 0.92 + 0.88 beats
         // 0.85 + 0.94; each point keeps the value of the map it came from.
         assert!((kl.confidence - 0.88).abs() < 1e-6 && (kr.confidence - 0.92).abs() < 1e-6);
-        // `decode` uses it; pull and hold keep their own peaks.
-        let k = decode(&stack([&l, &r, &[(10.0, 10.0, 0.7)], &l]), 12.0);
+        // `decode` uses it; pull and hold are decoded from their own maps (the pull at
+        // (46, 22), the hold map's best blob (50, 20) 36 px away).
+        let k = decode(&stack([&l, &r, &[(46.0, 22.0, 0.7)], &l]), 12.0);
         assert_eq!((k.left, k.right), (kl, kr));
-        assert!(near(k.pull.point, cell_px(10.0, 10.0)));
-        assert!(near(k.hold.point, cell_px(50.0, 20.0)));
+        assert!(
+            near(k.pull.point, cell_px(46.0, 22.0)),
+            "{:?}",
+            k.pull.point
+        );
+        assert!(
+            (k.hold.point.x - cell_px(50.0, 20.0).x).abs() < 1.0,
+            "{:?}",
+            k.hold
+        );
+        assert!(
+            (k.hold.point.y - cell_px(50.0, 20.0).y).abs() < 1.0,
+            "{:?}",
+            k.hold
+        );
     }
 
     #[test]

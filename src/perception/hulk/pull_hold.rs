@@ -1,0 +1,198 @@
+//! HULK's pull and hold points from its pull and hold heatmaps, chosen together as the
+//! two points of one Node Deletion (Sec. IV-B; the rule is [`decode_pull_hold`]'s).
+
+use super::endpoints::{argmax, local_maxima};
+use super::{Grid, Keypoint, soft_argmax_at};
+
+/// The pull–hold spacing the labels show, image px: BRUCE's two points of one Node
+/// Deletion (Sec. IV-A) are never on one spot and never across the frame. Measured on
+/// the training labels (`labels.jsonl` of the seed-3 and seed-5 sets, 490 in-view
+/// states with a move): 23.6–103.2 px, median 37 px; the range keeps a margin each side.
+pub(super) const PULL_HOLD_PX: (f64, f64) = (20.0, 110.0);
+
+/// p̂_pull and p̂_hold from the pull and hold maps (Sec. IV-B: "the means of the four
+/// heatmap outputs"), chosen together: BRUCE's pull and hold are the two points of one
+/// Node Deletion, so the pair must be spaced as the labels are ([`PULL_HOLD_PX`]).
+///
+/// Taking each map's own peak put pull and hold on the same crossing of the dense knot
+/// (under 15 px apart in 27 of 79 held-out states of seed 900) and the jaws collided.
+/// The rule, as [`super::endpoints::decode_endpoints`]'s but with a spacing range and no
+/// relabelling (pull and hold are distinct roles, not a pixel-x order):
+/// 1. candidate pairs: each of the strongest local maxima of the pull map (a cell ≥ its
+///    8 neighbours; ties in row-major order) with each of the hold map's, then (the pull
+///    map's peak, the hold map's best cell spaced from it) and (the pull map's best cell
+///    spaced from the hold map's peak, that peak) — so a lone blob in a flat map still
+///    counts;
+/// 2. of the pairs whose cell centres are [`PULL_HOLD_PX`] apart, the one with the
+///    largest h_pull(a) + h_hold(b), the first in that order on a tie;
+/// 3. if no cell pair is so spaced (a map smaller than the range): a = the pull map's
+///    peak, b = the hold map's best cell other than a (a = b only on a one-cell map);
+/// 4. each point is the soft-argmax of its own map around its cell, its confidence its
+///    own map's value there.
+pub(super) fn decode_pull_hold(
+    pull_map: &[f32],
+    hold_map: &[f32],
+    grid: Grid,
+    window_px: f64,
+) -> (Keypoint, Keypoint) {
+    let (lo, hi) = PULL_HOLD_PX;
+    let spaced = |a: usize, b: usize| (lo..=hi).contains(&grid.dist_px(a, b));
+    let (ca, cb) = (local_maxima(pull_map, grid), local_maxima(hold_map, grid));
+    let pull_peak = argmax(pull_map, |_| true).unwrap_or(0);
+    let hold_peak = argmax(hold_map, |_| true).unwrap_or(0);
+    let extra = [
+        argmax(hold_map, |j| spaced(pull_peak, j)).map(|b| (pull_peak, b)),
+        argmax(pull_map, |i| spaced(i, hold_peak)).map(|a| (a, hold_peak)),
+    ];
+    let pairs = ca
+        .iter()
+        .flat_map(|&a| cb.iter().map(move |&b| (a, b)))
+        .chain(extra.into_iter().flatten());
+    let mut best: Option<(f32, usize, usize)> = None;
+    for (a, b) in pairs {
+        let score = pull_map[a] + hold_map[b];
+        if spaced(a, b) && best.is_none_or(|(s, _, _)| score > s) {
+            best = Some((score, a, b));
+        }
+    }
+    let (a, b) = match best {
+        Some((_, a, b)) => (a, b),
+        None => (
+            pull_peak,
+            argmax(hold_map, |j| j != pull_peak).unwrap_or(pull_peak),
+        ),
+    };
+    (
+        soft_argmax_at(pull_map, grid, a, window_px),
+        soft_argmax_at(hold_map, grid, b, window_px),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::tests::gaussian_map;
+    use super::super::{Tensor, decode, decode_channel};
+    use super::*;
+    use crate::perception::config::Px;
+
+    /// Fixtures on the shipped geometry: 80×60 cells of stride 8, σ = 1 cell; blob
+    /// centres in cells, weight = peak value.
+    fn map(blobs: &[(f64, f64, f32)]) -> Vec<f32> {
+        let mut m = vec![0.0f32; 80 * 60];
+        for &(cu, cv, a) in blobs {
+            for (x, g) in m.iter_mut().zip(gaussian_map(80, 60, cu, cv, 1.0)) {
+                *x = x.max(a * g);
+            }
+        }
+        m
+    }
+
+    const GRID: Grid = Grid {
+        w: 80,
+        rows: 60,
+        s: 8,
+    };
+
+    fn pull_hold(p: &[(f64, f64, f32)], h: &[(f64, f64, f32)]) -> (Keypoint, Keypoint) {
+        decode_pull_hold(&map(p), &map(h), GRID, 12.0)
+    }
+
+    /// Image pixel of cell centre (u, v) at stride 8.
+    fn cell_px(u: f64, v: f64) -> Px {
+        Px::new(u * 8.0 + 3.5, v * 8.0 + 3.5)
+    }
+
+    /// Within 0.1 px (a far blob's tail moves a soft-argmax by hundredths of a pixel).
+    fn near(p: Px, q: Px) -> bool {
+        (p.x - q.x).hypot(p.y - q.y) < 0.1
+    }
+
+    fn dist(a: Keypoint, b: Keypoint) -> f64 {
+        (a.point.x - b.point.x).hypot(a.point.y - b.point.y)
+    }
+
+    #[test]
+    fn both_maps_peaking_on_the_pull_give_the_pair_spaced_as_a_node_deletion() {
+        // A model that half-confuses the roles: the pull map peaks on the true pull
+        // (36, 33) and fires weakly on the hold (40, 29), 45 px away; the hold map peaks
+        // on the pull too and less on the hold. Per-map peaks: one spot, the jaws collide.
+        let p = [(36.0, 33.0, 0.9), (40.0, 29.0, 0.5)];
+        let h = [(36.0, 33.0, 0.85), (40.0, 29.0, 0.6)];
+        let (pp, ph) = (
+            decode_channel(&map(&p), 80, 60, 8, 12.0),
+            decode_channel(&map(&h), 80, 60, 8, 12.0),
+        );
+        assert!(near(pp.point, ph.point), "the fixture shows the bug");
+        // Spaced pairs: (pull, hold) 0.9 + 0.6 beats (hold, pull) 0.5 + 0.85.
+        let (kp, kh) = pull_hold(&p, &h);
+        assert!(near(kp.point, cell_px(36.0, 33.0)), "{:?}", kp.point);
+        assert!(near(kh.point, cell_px(40.0, 29.0)), "{:?}", kh.point);
+        assert!((kp.confidence - 0.9).abs() < 1e-6 && (kh.confidence - 0.6).abs() < 1e-6);
+        let d = dist(kp, kh);
+        assert!((PULL_HOLD_PX.0..=PULL_HOLD_PX.1).contains(&d), "{d}");
+        // `decode` uses it for channels 2 and 3.
+        let ends = [map(&[(10.0, 10.0, 1.0)]), map(&[(60.0, 50.0, 1.0)])];
+        let data = ends
+            .iter()
+            .chain([map(&p), map(&h)].iter())
+            .flat_map(|m| m.iter().copied())
+            .collect();
+        let k = decode(&Tensor::new(vec![1, 4, 60, 80], data).unwrap(), 12.0);
+        assert_eq!((k.pull, k.hold), (kp, kh));
+    }
+
+    #[test]
+    fn a_hold_too_far_or_too_near_loses_to_a_weaker_one_in_range() {
+        // Hold map: a strong blob 160 px from the pull (beyond the labels' 110 px), one
+        // 8 px away (under 20 px), a weak one 40 px away: only the weak one is admissible.
+        let p = [(20.0, 20.0, 1.0)];
+        let h = [(40.0, 20.0, 1.0), (21.0, 20.0, 0.95), (20.0, 25.0, 0.3)];
+        let (kp, kh) = pull_hold(&p, &h);
+        assert!(near(kp.point, cell_px(20.0, 20.0)), "{:?}", kp.point);
+        assert!(
+            (kh.point.y - cell_px(20.0, 25.0).y).abs() < 1.0,
+            "{:?}",
+            kh.point
+        );
+        assert!(
+            (kh.point.x - cell_px(20.0, 25.0).x).abs() < 1.0,
+            "{:?}",
+            kh.point
+        );
+    }
+
+    #[test]
+    fn one_blob_flat_and_tiny_maps_still_give_two_points_without_panic() {
+        // One blob in both maps: no pair of local maxima but the flat zeros is spaced,
+        // so the pair is (the pull's peak, the hold map's best cell 20..110 px away).
+        let b = [(40.0, 30.0, 1.0)];
+        let (kp, kh) = pull_hold(&b, &b);
+        assert!(near(kp.point, cell_px(40.0, 30.0)), "{:?}", kp.point);
+        // The hold's cell is the first best cell ≥ 20 px away: (38, 28), 22.6 px, its
+        // value e^-4 (its soft-argmax is drawn towards the blob, but not onto it).
+        assert!((kh.confidence - (-4.0f32).exp()).abs() < 1e-6, "{kh:?}");
+        assert!(dist(kp, kh) > 1.0, "{kp:?} {kh:?}");
+        // Flat maps: the first cell 20 px or more along the first row (3 cells, 24 px).
+        let z = vec![0.0f32; 80 * 60];
+        let (a, b) = decode_pull_hold(&z, &z, GRID, 12.0);
+        assert_eq!((a.point, b.point), (Px::new(3.5, 3.5), Px::new(27.5, 3.5)));
+        // A 2×2 map (all cells under 20 px apart): the hold map's best cell other than
+        // the pull's peak (each soft-argmax window covers the whole map).
+        let g = Grid {
+            w: 2,
+            rows: 2,
+            s: 8,
+        };
+        let (a, b) = decode_pull_hold(&[0.9, 0.1, 0.2, 0.3], &[0.95, 0.1, 0.2, 0.6], g, 12.0);
+        assert_eq!((a.confidence, b.confidence), (0.9, 0.6));
+        assert_ne!(a.point, b.point);
+        // A one-cell map: the same cell twice, no panic.
+        let one = Grid {
+            w: 1,
+            rows: 1,
+            s: 8,
+        };
+        let (a, b) = decode_pull_hold(&[0.5], &[0.5], one, 12.0);
+        assert_eq!(a.point, b.point);
+    }
+}
