@@ -11,10 +11,10 @@ use std::process::ExitCode;
 use anyhow::{Context, bail};
 use clap::Args;
 use serde::Serialize;
-use untangle::perception::inference::{Dim, InputSpec};
+use untangle::perception::inference::{Dim, InputSpec, LoadOptions};
 use untangle::perception::{Inference, Tensor, TractModel};
 
-use super::bench_perception::{ort_time, time};
+use super::bench_timing::{Stat, ort_time, time};
 
 #[derive(Args, Debug)]
 pub struct BenchOnnxArgs {
@@ -32,6 +32,12 @@ pub struct BenchOnnxArgs {
     /// Load the graph exactly as the file has it (no load-time rewrites).
     #[arg(long)]
     plain: bool,
+    /// Keep lifting a leading pool, but skip the other load-time rewrites.
+    #[arg(long)]
+    no_graph_rewrites: bool,
+    /// A tract model transform applied before optimising (repeatable), e.g. conv_nhwc.
+    #[arg(long = "transform")]
+    transforms: Vec<String>,
     /// Print one JSON object instead of a line.
     #[arg(long)]
     json: bool,
@@ -46,9 +52,12 @@ struct OnnxJson {
     tract_ms_median: f64,
     tract_ms_p90: f64,
     tract_ms_min: f64,
+    /// Mean CPU time of the running thread per run (see `bench_timing`).
+    tract_cpu_ms: Option<f64>,
     ort_ms_median: Option<f64>,
     ort_ms_p90: Option<f64>,
     ort_ms_min: Option<f64>,
+    ort_cpu_ms: Option<f64>,
 }
 
 fn parse_shape(s: &str) -> anyhow::Result<Vec<usize>> {
@@ -78,7 +87,12 @@ pub fn run(args: BenchOnnxArgs) -> anyhow::Result<ExitCode> {
             .map(|s| s.iter().map(|&d| Dim::Fixed(d)).collect())
             .collect(),
     };
-    let mut m = TractModel::load_with(&args.model, &spec, !args.plain)?;
+    let options = LoadOptions {
+        lift_pool: !args.plain,
+        graph_rewrites: !args.plain && !args.no_graph_rewrites,
+        transforms: args.transforms.clone(),
+    };
+    let mut m = TractModel::load_with_options(&args.model, &spec, &options)?;
     let inputs: Vec<Tensor> = shapes.iter().map(|s| Tensor::zeros(s.clone())).collect();
     let tract = time(args.iters, || {
         m.run(&inputs)?;
@@ -96,33 +110,41 @@ pub fn run(args: BenchOnnxArgs) -> anyhow::Result<ExitCode> {
             tract_ms_median: tract.median,
             tract_ms_p90: tract.p90,
             tract_ms_min: tract.min,
+            tract_cpu_ms: tract.cpu,
             ort_ms_median: ort.as_ref().map(|s| s.median),
             ort_ms_p90: ort.as_ref().map(|s| s.p90),
             ort_ms_min: ort.as_ref().map(|s| s.min),
+            ort_cpu_ms: ort.as_ref().and_then(|s| s.cpu),
         };
         println!("{}", serde_json::to_string(&out)?);
         return Ok(ExitCode::SUCCESS);
     }
+    let fmt = |s: &Stat| {
+        let cpu = s.cpu.map_or_else(|| "-".into(), |c| format!("{c:.3}"));
+        format!(
+            "median {:.3} ms (p90 {:.3}, min {:.3}, cpu {cpu})",
+            s.median, s.p90, s.min
+        )
+    };
     match ort {
-        Some(o) => println!(
-            "{}: tract {:.3} ms (p90 {:.3}, min {:.3}), onnxruntime {:.3} ms (p90 {:.3}, \
-             min {:.3}), ratio {:.2} (of the minima {:.2})",
-            args.model.display(),
-            tract.median,
-            tract.p90,
-            tract.min,
-            o.median,
-            o.p90,
-            o.min,
-            tract.median / o.median,
-            tract.min / o.min
-        ),
+        Some(o) => {
+            let cpu_ratio = tract
+                .cpu
+                .zip(o.cpu)
+                .map_or_else(|| "-".into(), |(t, o)| format!("{:.2}", t / o));
+            println!(
+                "{}: tract {}, onnxruntime {}; ratio {:.2} (of the minima {:.2}, of cpu {cpu_ratio})",
+                args.model.display(),
+                fmt(&tract),
+                fmt(&o),
+                tract.median / o.median,
+                tract.min / o.min
+            );
+        }
         None => println!(
-            "{}: tract {:.3} ms (p90 {:.3}, min {:.3}), onnxruntime not importable",
+            "{}: tract {}, onnxruntime not importable",
             args.model.display(),
-            tract.median,
-            tract.p90,
-            tract.min
+            fmt(&tract)
         ),
     }
     Ok(ExitCode::SUCCESS)

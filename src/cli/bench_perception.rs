@@ -13,10 +13,10 @@
 //! ratio compares like with like.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, ExitCode};
+use std::process::ExitCode;
 use std::time::Instant;
 
-use anyhow::{Context, bail};
+use anyhow::bail;
 use clap::Args;
 use image::{Rgb, RgbImage};
 use serde::Serialize;
@@ -25,6 +25,8 @@ use untangle::perception::{
     self, DensityHistory, EmbeddingModel, Inference, LearnedPerception, ModelConfig, PairwiseModel,
     Perceive, PerceptionConfig, Tensor, TractModel, contour, hulk, loki,
 };
+
+use super::bench_timing::{Stat, ort_time, stats, time};
 
 #[derive(Args, Debug)]
 pub struct BenchPerceptionArgs {
@@ -59,39 +61,6 @@ struct BenchJson {
     /// The same with LOKI on all 4 HULK keypoints.
     decision_4_keypoints_ms_median: f64,
     models: Vec<ModelJson>,
-}
-
-pub(super) struct Stat {
-    pub(super) median: f64,
-    pub(super) p90: f64,
-    /// The fastest run: on a loaded machine the least disturbed by preemption.
-    pub(super) min: f64,
-}
-
-pub(super) fn stats(mut ms: Vec<f64>) -> Stat {
-    ms.sort_by(f64::total_cmp);
-    let n = ms.len();
-    Stat {
-        median: ms[n / 2],
-        p90: ms[((n * 9) / 10).min(n - 1)],
-        min: ms[0],
-    }
-}
-
-pub(super) fn time<F: FnMut() -> anyhow::Result<()>>(
-    iters: usize,
-    mut f: F,
-) -> anyhow::Result<Stat> {
-    for _ in 0..3 {
-        f()?;
-    }
-    let mut ms = Vec::with_capacity(iters);
-    for _ in 0..iters {
-        let t0 = Instant::now();
-        f()?;
-        ms.push(t0.elapsed().as_secs_f64() * 1e3);
-    }
-    Ok(stats(ms))
 }
 
 /// A deterministic bench frame: a 13 px cable along a looping curve on a dark table.
@@ -152,51 +121,6 @@ fn measure(
         shapes,
         tract,
     })
-}
-
-const ORT_BENCH: &str = include_str!("ort_bench.py");
-
-/// onnxruntime's (median, p90) for the model at `path` on zero inputs of `shapes`, or
-/// `None` when Python's onnxruntime is absent.
-pub(super) fn ort_time(
-    path: &Path,
-    shapes: &[Vec<usize>],
-    iters: usize,
-    threads: usize,
-) -> anyhow::Result<Option<Stat>> {
-    let probe = Command::new("python3")
-        .args(["-c", "import numpy, onnxruntime"])
-        .output();
-    if !probe.is_ok_and(|o| o.status.success()) {
-        return Ok(None);
-    }
-    let mut cmd = Command::new("python3");
-    cmd.args(["-c", ORT_BENCH])
-        .arg(path)
-        .arg(iters.to_string())
-        .arg(threads.to_string());
-    for s in shapes {
-        let dims: Vec<String> = s.iter().map(|d| d.to_string()).collect();
-        cmd.arg(dims.join("x"));
-    }
-    let out = cmd.output().context("running python3 for onnxruntime")?;
-    if !out.status.success() {
-        bail!(
-            "onnxruntime on {}: {}",
-            path.display(),
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
-    let f = |k: &str| {
-        v[k].as_f64()
-            .with_context(|| format!("onnxruntime bench: no {k}"))
-    };
-    Ok(Some(Stat {
-        median: f("median_ms")?,
-        p90: f("p90_ms")?,
-        min: f("min_ms")?,
-    }))
 }
 
 pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {

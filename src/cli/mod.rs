@@ -4,6 +4,7 @@ mod bench;
 mod bench_onnx;
 mod bench_perception;
 mod bench_servo;
+mod bench_timing;
 mod calibrate;
 mod chart;
 mod dataset;

@@ -75,25 +75,42 @@ pub fn image_to_nchw_pooled(frame: &RgbImage, k: usize) -> Tensor {
 }
 
 /// k×k, stride-k mean pool of an NCHW f32 buffer of shape `shape` into `out` (shape
-/// [N, C, H/k, W/k]), with the arithmetic of [`image_to_nchw_pooled`].
+/// [N, C, H/k, W/k]), with the arithmetic of [`image_to_nchw_pooled`]. Row by row: each
+/// source row is added into one accumulator per output column (window rows in order,
+/// each window's k values in order, so every output is the same row-major sum as
+/// summing its window alone), which keeps the adds of different outputs independent.
 pub fn pool_nchw(src: &[f32], shape: [usize; 4], k: usize, out: &mut [f32]) {
     let [n, c, h, w] = shape;
     let k = k.max(1);
     let (oh, ow) = (h / k, w / k);
+    if oh == 0 || ow == 0 {
+        return;
+    }
     let scale = 1.0 / (k * k) as f32;
+    let mut acc = vec![0.0f32; ow];
     for plane in 0..n * c {
         let s = &src[plane * h * w..(plane + 1) * h * w];
         let o = &mut out[plane * oh * ow..(plane + 1) * oh * ow];
-        for oy in 0..oh {
-            for ox in 0..ow {
-                let mut sum = 0.0f32;
-                for dy in 0..k {
-                    let row = &s[(oy * k + dy) * w + ox * k..];
-                    for v in &row[..k] {
-                        sum += v;
+        for (oy, pooled) in o.chunks_exact_mut(ow).enumerate() {
+            acc.fill(0.0);
+            for dy in 0..k {
+                let start = (oy * k + dy) * w;
+                let row = &s[start..start + ow * k];
+                if k == 4 {
+                    // The shipped models' pool: a fixed-size window the compiler unrolls.
+                    for (a, cell) in acc.iter_mut().zip(row.chunks_exact(4)) {
+                        *a = *a + cell[0] + cell[1] + cell[2] + cell[3];
+                    }
+                } else {
+                    for (a, cell) in acc.iter_mut().zip(row.chunks_exact(k)) {
+                        for v in cell {
+                            *a += v;
+                        }
                     }
                 }
-                o[oy * ow + ox] = sum * scale;
+            }
+            for (p, a) in pooled.iter_mut().zip(&acc) {
+                *p = a * scale;
             }
         }
     }
@@ -154,5 +171,38 @@ mod tests {
             }
         }
         assert_eq!(p.data[160 + 2], want / 16.0);
+    }
+
+    #[test]
+    fn pool_nchw_is_the_per_window_sum_on_ragged_shapes() {
+        // N = 2, C = 2, 9 × 11: floor mode drops the last row/columns for k = 2 and 4.
+        let shape = [2, 2, 9, 11];
+        let src: Vec<f32> = (0..2 * 2 * 9 * 11)
+            .map(|i| ((i * 37) % 101) as f32 / 7.0)
+            .collect();
+        for k in [1, 2, 3, 4] {
+            let (oh, ow) = (9 / k, 11 / k);
+            let mut out = vec![f32::NAN; 4 * oh * ow];
+            pool_nchw(&src, shape, k, &mut out);
+            for plane in 0..4 {
+                for oy in 0..oh {
+                    for ox in 0..ow {
+                        let mut sum = 0.0f32;
+                        for dy in 0..k {
+                            for dx in 0..k {
+                                sum += src[plane * 99 + (oy * k + dy) * 11 + ox * k + dx];
+                            }
+                        }
+                        let want = sum * (1.0 / (k * k) as f32);
+                        let got = out[plane * oh * ow + oy * ow + ox];
+                        assert_eq!(
+                            got.to_bits(),
+                            want.to_bits(),
+                            "k {k} plane {plane} ({ox}, {oy})"
+                        );
+                    }
+                }
+            }
+        }
     }
 }

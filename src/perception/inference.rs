@@ -189,22 +189,48 @@ impl TractModel {
         Self::load_with(path, spec, true)
     }
 
-    /// [`TractModel::load`], with the graph exactly as the file has it (`lift_pool`
-    /// false) or with its leading `AveragePool` lifted out (true).
+    /// [`TractModel::load`] (`lift_pool` true), or with the graph exactly as the file
+    /// has it (false: no load-time rewrite at all).
     pub fn load_with(
         path: &Path,
         spec: &InputSpec,
         lift_pool: bool,
+    ) -> Result<Self, InferenceError> {
+        let options = LoadOptions {
+            lift_pool,
+            graph_rewrites: lift_pool,
+            ..LoadOptions::default()
+        };
+        Self::load_with_options(path, spec, &options)
+    }
+
+    /// [`TractModel::load`] with explicit [`LoadOptions`].
+    pub fn load_with_options(
+        path: &Path,
+        spec: &InputSpec,
+        options: &LoadOptions,
     ) -> Result<Self, InferenceError> {
         if !path.is_file() {
             return Err(InferenceError::Missing {
                 path: path.to_path_buf(),
             });
         }
-        let onnx = tract_onnx::onnx();
-        let mut proto = onnx
+        let proto = tract_onnx::onnx()
             .proto_model_for_path(path)
             .map_err(|e| corrupt(path, e))?;
+        Self::from_proto(path, proto, spec, options)
+    }
+
+    /// [`TractModel::load_with_options`] on a model already parsed; `path` names it in
+    /// errors.
+    pub(crate) fn from_proto(
+        path: &Path,
+        mut proto: tract_onnx::pb::ModelProto,
+        spec: &InputSpec,
+        options: &LoadOptions,
+    ) -> Result<Self, InferenceError> {
+        let lift_pool = options.lift_pool;
+        let onnx = tract_onnx::onnx();
         // Only an image input of rank 4 with fixed H and W is pooled here.
         let image_like = matches!(spec.inputs.as_slice(), [d] if d.len() == 4
             && matches!(d[2..], [Dim::Fixed(_), Dim::Fixed(_)]));
@@ -213,6 +239,9 @@ impl TractModel {
         } else {
             None
         };
+        if options.graph_rewrites {
+            super::rewrite::convs_as_taps(&mut proto);
+        }
         let mut model = onnx
             .model_for_proto_model(&proto)
             .map_err(|e| corrupt(path, e))?;
@@ -278,7 +307,7 @@ impl TractModel {
                 .map_err(|e| corrupt(path, e))?;
             input_dims.push(dims);
         }
-        let typed = model.into_optimized().map_err(|e| corrupt(path, e))?;
+        let typed = optimise(model, options).map_err(|e| corrupt(path, e))?;
         let output_names = typed
             .output_outlets()
             .map_err(|e| corrupt(path, e))?
@@ -301,6 +330,51 @@ impl TractModel {
             state,
         })
     }
+}
+
+/// How [`TractModel::load_with_options`] turns the file into a plan.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct LoadOptions {
+    /// Lift a leading `AveragePool` out of the graph (see `rewrite.rs`).
+    pub lift_pool: bool,
+    /// The other load-time rewrites of `rewrite.rs` (convs with one or two output
+    /// channels as taps, global max reductions as max pools). Outputs unchanged.
+    pub graph_rewrites: bool,
+    /// tract model transforms (by registered name, e.g. `conv_nhwc`) applied, in order,
+    /// to the decluttered graph before it is optimised.
+    pub transforms: Vec<String>,
+}
+
+impl Default for LoadOptions {
+    /// What [`TractModel::load`] does.
+    fn default() -> Self {
+        LoadOptions {
+            lift_pool: true,
+            graph_rewrites: true,
+            transforms: Vec::new(),
+        }
+    }
+}
+
+/// Types, declutters, applies the typed-graph rewrites and `options.transforms`, and
+/// optimises.
+fn optimise(model: InferenceModel, options: &LoadOptions) -> TractResult<TypedModel> {
+    let mut typed = model.into_typed()?;
+    typed.declutter()?;
+    if options.graph_rewrites {
+        super::rewrite::spatial_max_as_pool(&mut typed)?;
+    }
+    if !options.transforms.is_empty() {
+        for name in &options.transforms {
+            let Some(t) = tract_onnx::tract_core::transform::get_transform(name)? else {
+                return Err(TractError::msg(format!("unknown tract transform {name:?}")));
+            };
+            typed.transform(&*t)?;
+        }
+        typed.declutter()?;
+    }
+    typed.optimize()?;
+    Ok(typed)
 }
 
 #[derive(Clone, Debug, PartialEq)]

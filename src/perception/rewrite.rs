@@ -1,7 +1,13 @@
-//! Load-time graph rewrites of an ONNX model, before tract types and optimises it. The
-//! files on disk are never changed.
+//! Load-time graph rewrites of a model, on its ONNX proto before tract types it or on
+//! tract's typed graph before it is optimised. The files on disk are never changed.
 //!
-//! The one rewrite so far lifts a leading `AveragePool` out of the graph: when the
+//! Three rewrites, each keeping the model's outputs (see the tests in
+//! `fixture_tests.rs`):
+//! - [`lift_input_pool`] (on the ONNX proto);
+//! - [`convs_as_taps`] (on the ONNX proto): convs with one or two output channels;
+//! - [`spatial_max_as_pool`] (on tract's typed graph): global max reductions.
+//!
+//! The first lifts a leading `AveragePool` out of the graph: when the
 //! model's only input feeds exactly one node, an `AveragePool` with a square k×k kernel,
 //! stride k, no padding, no dilation and floor mode, that node is removed and its
 //! consumers read the input directly. The runtime then pools in Rust
@@ -10,6 +16,15 @@
 //! after it; the lifted form also spares writing and copying the full-size float image.
 
 use tract_onnx::pb::{GraphProto, ModelProto, NodeProto};
+use tract_onnx::prelude::*;
+use tract_onnx::tract_core::ops::cnn::{MaxPool, PaddingSpec, PoolSpec};
+use tract_onnx::tract_core::ops::nn::{DataFormat, Reduce, Reducer};
+
+mod taps;
+#[cfg(test)]
+mod tests;
+
+pub use taps::convs_as_taps;
 
 fn ints<'a>(node: &'a NodeProto, name: &str) -> Option<&'a [i64]> {
     node.attribute
@@ -89,4 +104,56 @@ pub fn lift_input_pool(proto: &mut ModelProto) -> Option<usize> {
     }
     graph.value_info.retain(|v| v.name != pooled);
     Some(k)
+}
+
+/// Replaces each `Reduce<Max>` over both spatial axes of a rank-4 f32 tensor of known
+/// size (`ReduceMax(axes = [2, 3])`, a global max pool) by a `MaxPool` whose kernel is
+/// the whole plane; returns how many. Same values (a max is exact) and same [N, C, 1,
+/// 1] output; tract's generic reduction slices the input once per output value
+/// (0.089 ms on [1, 128, 8, 10]), its max pool walks the plane (0.025 ms).
+pub fn spatial_max_as_pool(model: &mut TypedModel) -> TractResult<usize> {
+    let mut rewritten = 0;
+    loop {
+        let mut found = None;
+        for id in model.eval_order()? {
+            let node = model.node(id);
+            let Some(op) = node.op_as::<Reduce>() else {
+                continue;
+            };
+            if op.reducer != Reducer::Max || op.axes.as_slice() != [2, 3] {
+                continue;
+            }
+            let fact = model.outlet_fact(node.inputs[0])?;
+            let Some(shape) = fact.shape.as_concrete() else {
+                continue;
+            };
+            if fact.datum_type != f32::datum_type() || shape.len() != 4 {
+                continue;
+            }
+            let pool = MaxPool {
+                pool_spec: PoolSpec {
+                    data_format: DataFormat::NCHW,
+                    kernel_shape: tvec![shape[2], shape[3]],
+                    padding: PaddingSpec::Valid,
+                    dilations: None,
+                    strides: None,
+                    input_channels: shape[1],
+                    output_channels: shape[1],
+                },
+                with_index_outputs: None,
+            };
+            found = Some(TypedModelPatch::replace_single_op(
+                model,
+                node,
+                &node.inputs,
+                pool,
+            )?);
+            break;
+        }
+        let Some(patch) = found else {
+            return Ok(rewritten);
+        };
+        patch.apply(model)?;
+        rewritten += 1;
+    }
 }

@@ -1,0 +1,114 @@
+//! Timing helpers shared by `bench perception` and `bench onnx`: wall-time statistics
+//! of repeated runs, the CPU time the running thread got, and onnxruntime timed the
+//! same way through Python (`ort_bench.py`).
+//!
+//! On a machine shared with other jobs the wall time of a run includes the time the
+//! thread waited for a core. Two figures resist that: the fastest run (`min`), and the
+//! thread's own CPU time per run (`cpu`, from `/proc/thread-self/schedstat`, which
+//! counts only the nanoseconds the thread ran). The kernel updates that counter at
+//! scheduler ticks, so `cpu` is a mean over all the timed runs (one reading before,
+//! one after), not a per-run figure. `ort_bench.py` reads the same counter the same way,
+//! so the two runtimes are compared like with like.
+
+use std::path::Path;
+use std::process::Command;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+
+pub(super) struct Stat {
+    pub(super) median: f64,
+    pub(super) p90: f64,
+    /// The fastest run: on a loaded machine the least disturbed by preemption.
+    pub(super) min: f64,
+    /// Mean CPU time of the running thread per run, in ms (`None` without procfs).
+    pub(super) cpu: Option<f64>,
+}
+
+/// Median, p90 and minimum of `ms` (non-empty); no CPU figure.
+pub(super) fn stats(mut ms: Vec<f64>) -> Stat {
+    ms.sort_by(f64::total_cmp);
+    let n = ms.len();
+    Stat {
+        median: ms[n / 2],
+        p90: ms[((n * 9) / 10).min(n - 1)],
+        min: ms[0],
+        cpu: None,
+    }
+}
+
+/// Nanoseconds the calling thread has run on a CPU, or `None` without procfs.
+fn thread_cpu_ns() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
+/// Runs `f` 3 times to warm up, then `iters` (≥ 1) timed times.
+pub(super) fn time<F: FnMut() -> anyhow::Result<()>>(
+    iters: usize,
+    mut f: F,
+) -> anyhow::Result<Stat> {
+    for _ in 0..3 {
+        f()?;
+    }
+    let mut ms = Vec::with_capacity(iters);
+    let cpu0 = thread_cpu_ns();
+    for _ in 0..iters {
+        let t0 = Instant::now();
+        f()?;
+        ms.push(t0.elapsed().as_secs_f64() * 1e3);
+    }
+    let cpu1 = thread_cpu_ns();
+    let n = ms.len();
+    let mut stat = stats(ms);
+    stat.cpu = cpu0
+        .zip(cpu1)
+        .map(|(a, b)| b.saturating_sub(a) as f64 / 1e6 / n as f64);
+    Ok(stat)
+}
+
+const ORT_BENCH: &str = include_str!("ort_bench.py");
+
+/// onnxruntime's figures for the model at `path` on zero inputs of `shapes`, or `None`
+/// when Python's onnxruntime is absent.
+pub(super) fn ort_time(
+    path: &Path,
+    shapes: &[Vec<usize>],
+    iters: usize,
+    threads: usize,
+) -> anyhow::Result<Option<Stat>> {
+    let probe = Command::new("python3")
+        .args(["-c", "import numpy, onnxruntime"])
+        .output();
+    if !probe.is_ok_and(|o| o.status.success()) {
+        return Ok(None);
+    }
+    let mut cmd = Command::new("python3");
+    cmd.args(["-c", ORT_BENCH])
+        .arg(path)
+        .arg(iters.to_string())
+        .arg(threads.to_string());
+    for s in shapes {
+        let dims: Vec<String> = s.iter().map(|d| d.to_string()).collect();
+        cmd.arg(dims.join("x"));
+    }
+    let out = cmd.output().context("running python3 for onnxruntime")?;
+    if !out.status.success() {
+        bail!(
+            "onnxruntime on {}: {}",
+            path.display(),
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout)?;
+    let f = |k: &str| {
+        v[k].as_f64()
+            .with_context(|| format!("onnxruntime bench: no {k}"))
+    };
+    Ok(Some(Stat {
+        median: f("median_ms")?,
+        p90: f("p90_ms")?,
+        min: f("min_ms")?,
+        cpu: v["cpu_ms_mean"].as_f64(),
+    }))
+}
