@@ -19,6 +19,7 @@ use crate::dvrk::servo::ArmId;
 use crate::dvrk::transport::Link;
 use crate::operator::gate::{Answer, Gate, GateError, NoGate};
 use crate::operator::{StopCause, StopFlag};
+use untangle_hil::world::World;
 
 struct Scratch(PathBuf);
 impl Scratch {
@@ -43,25 +44,37 @@ fn oracle() -> SourceSpec {
     }
 }
 
-/// A short trial (Reidemeister + two more primitives) on tier 1, logged to `path`.
-fn short_trial(setup: &Setup, path: PathBuf) -> super::run::RunOutcome {
+/// The tier-1 scene these tests share (base seed 7, trial 0), the oracle's eyes on it,
+/// and a run of at most `max_actions` primitives logged to `log_path` over `transport`.
+fn tier1_run(
+    setup: &Setup,
+    max_actions: u32,
+    log_path: PathBuf,
+    transport: TransportKind,
+) -> (Run<'_>, World, Eyes) {
     let (world, seed) = scene_for(1, 7, 0).expect("a tier-1 scene");
     let spec = TrialSpec {
         tier: 1,
         seed,
         policy: PaperPolicy::HLS,
-        max_actions: 3,
+        max_actions,
     };
     let source = oracle();
-    let mut eyes = Eyes::new(source.build(seed).unwrap(), setup.contour.clone());
+    let eyes = Eyes::new(source.build(seed).unwrap(), setup.contour.clone());
     let r = Run {
         setup,
         spec,
         source,
-        log_path: path,
+        log_path,
         frames: None,
-        transport: TransportKind::Lockstep,
+        transport,
     };
+    (r, world, eyes)
+}
+
+/// A short trial (Reidemeister + two more primitives) on tier 1, logged to `path`.
+fn short_trial(setup: &Setup, path: PathBuf) -> super::run::RunOutcome {
+    let (r, world, mut eyes) = tier1_run(setup, 3, path, TransportKind::Lockstep);
     let controls = Controls {
         stop: StopFlag::new(),
         gate: &mut NoGate,
@@ -208,23 +221,8 @@ fn a_stop_mid_primitive_holds_lifts_opens_the_jaws_and_closes_the_log() {
     use crate::record::read;
     let dir = Scratch::new("stop");
     let setup = Setup::hil().unwrap();
-    let (world, seed) = scene_for(1, 7, 0).expect("a tier-1 scene");
-    let spec = TrialSpec {
-        tier: 1,
-        seed,
-        policy: PaperPolicy::HLS,
-        max_actions: 5,
-    };
-    let source = oracle();
-    let mut eyes = Eyes::new(source.build(seed).unwrap(), setup.contour.clone());
-    let r = Run {
-        setup: &setup,
-        spec,
-        source,
-        log_path: dir.0.join("stop.mcap"),
-        frames: None,
-        transport: TransportKind::Lockstep,
-    };
+    let (r, world, mut eyes) =
+        tier1_run(&setup, 5, dir.0.join("stop.mcap"), TransportKind::Lockstep);
     let (sent, trip) = (Arc::new(AtomicU64::new(0)), Arc::new(AtomicU64::new(0)));
     let stop = StopFlag::new();
     // 4.5 s into the 10 s Reidemeister: both jaws closed on the cable, lifted.
@@ -328,24 +326,8 @@ fn a_trial_runs_in_real_time_over_udp_loopback() {
     // tests pin that down): on a loaded 2-core machine the HIL thread's state datagrams
     // lagged by 23 ms and once 44 ms, which tripped it while other tests ran beside this.
     setup.servo.deadman = std::time::Duration::from_millis(250);
-    let (world, seed) = scene_for(1, 7, 0).expect("a tier-1 scene");
     // One primitive: bring-up, home, the Reidemeister move, the action cap.
-    let spec = TrialSpec {
-        tier: 1,
-        seed,
-        policy: PaperPolicy::HLS,
-        max_actions: 1,
-    };
-    let source = oracle();
-    let mut eyes = Eyes::new(source.build(seed).unwrap(), setup.contour.clone());
-    let r = Run {
-        setup: &setup,
-        spec,
-        source,
-        log_path: dir.0.join("udp.mcap"),
-        frames: None,
-        transport: TransportKind::Udp,
-    };
+    let (r, world, mut eyes) = tier1_run(&setup, 1, dir.0.join("udp.mcap"), TransportKind::Udp);
     let controls = Controls {
         stop: StopFlag::new(),
         gate: &mut NoGate,
@@ -370,7 +352,13 @@ fn a_trial_runs_in_real_time_over_udp_loopback() {
     );
     for l in &rt.links {
         assert!(l.host.sent as f64 > 0.8 * expected, "{l:?}");
-        assert!(l.robot_received + 100 > l.host.sent, "{l:?}");
+        // UDP may drop: when the HIL thread stalls (206 ms once, on a loaded 2-core
+        // machine) its socket's receive buffer overflows. The stream is idempotent
+        // setpoints, so a few lost ones are harmless; most must arrive.
+        assert!(
+            l.robot_received as f64 >= 0.95 * l.host.sent as f64,
+            "{l:?}"
+        );
         assert!(l.host.accepted > 500, "{l:?}");
     }
     let msgs = read(&out.log).unwrap();
