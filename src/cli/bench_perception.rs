@@ -52,6 +52,12 @@ struct ModelJson {
     name: String,
     tract_ms_median: f64,
     ort_ms_median: Option<f64>,
+    /// The fastest run and the thread's CPU time per run (see `bench_timing`): the
+    /// figures a loaded machine disturbs least.
+    tract_ms_min: f64,
+    ort_ms_min: Option<f64>,
+    tract_cpu_ms: Option<f64>,
+    ort_cpu_ms: Option<f64>,
 }
 
 #[derive(Serialize)]
@@ -194,6 +200,16 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
         )?);
     }
 
+    // onnxruntime right after tract, before the decision runs, so both see about
+    // the same load.
+    let mut rows = Vec::new();
+    for m in &measured {
+        rows.push((
+            m,
+            ort_time(&m.path, &m.shapes, args.iters, args.ort_threads)?,
+        ));
+    }
+
     // One decision end to end, as `sim::perceive::Eyes` makes it: the contour, HULK, LOKI
     // on the keypoints the primitive needs (2: pull and hold, or the two endpoints; the
     // 4-keypoint variant is timed too), and SPiDERMan on the new frame.
@@ -232,13 +248,6 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     // Medians per stage (the warm-up runs included).
     let stages = stage_ms.map(|v| stats(v).median);
 
-    let mut rows = Vec::new();
-    for m in &measured {
-        rows.push((
-            m,
-            ort_time(&m.path, &m.shapes, args.iters, args.ort_threads)?,
-        ));
-    }
     if args.json {
         let out = BenchJson {
             decision_ms_median: decision.median,
@@ -249,6 +258,10 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
                     name: m.name.clone(),
                     tract_ms_median: m.tract.median,
                     ort_ms_median: o.as_ref().map(|s| s.median),
+                    tract_ms_min: m.tract.min,
+                    ort_ms_min: o.as_ref().map(|s| s.min),
+                    tract_cpu_ms: m.tract.cpu,
+                    ort_cpu_ms: o.as_ref().and_then(|s| s.cpu),
                 })
                 .collect(),
         };
@@ -275,6 +288,29 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
         println!(
             "{:<18} {:>9.2} ms {:>10.2} {:>10} {:>9} {:>7}",
             m.name, m.tract.median, m.tract.p90, om, op, ratio
+        );
+    }
+    println!("robust to load: fastest run and CPU time per run (ms), tract / onnxruntime");
+    println!(
+        "{:<18} {:>9} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "model", "tract min", "ort min", "ratio", "tract cpu", "ort cpu", "ratio"
+    );
+    let f = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.2}"));
+    for (m, o) in &rows {
+        let (omin, ocpu) = (o.as_ref().map(|s| s.min), o.as_ref().and_then(|s| s.cpu));
+        println!(
+            "{:<18} {:>9.2} {:>9} {:>9} {:>9} {:>9} {:>9}",
+            m.name,
+            m.tract.min,
+            f(omin),
+            f(omin.map(|o| m.tract.min / o)),
+            f(m.tract.cpu),
+            f(ocpu),
+            f(m.tract
+                .cpu
+                .zip(ocpu)
+                .filter(|(_, o)| *o > 0.0)
+                .map(|(t, o)| t / o)),
         );
     }
     let how = match learned.loki.batch() {

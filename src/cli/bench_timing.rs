@@ -43,7 +43,14 @@ fn thread_cpu_ns() -> Option<u64> {
     s.split_whitespace().next()?.parse().ok()
 }
 
-/// Runs `f` 3 times to warm up, then `iters` (≥ 1) timed times.
+/// Pause between timed runs, outside the timing (`ort_bench.py` makes the same pause).
+/// The closed loop calls a model once per decision, not back to back; and a thread
+/// that never sleeps is, on a loaded machine, preempted within nearly every run (the
+/// scheduler has used up its share), which made tract's medians 3x its minima in a
+/// long-running bench process while onnxruntime, in a fresh one, was not.
+pub(super) const PAUSE: std::time::Duration = std::time::Duration::from_millis(2);
+
+/// Runs `f` 3 times to warm up, then `iters` (≥ 1) timed times, [`PAUSE`] apart.
 pub(super) fn time<F: FnMut() -> anyhow::Result<()>>(
     iters: usize,
     mut f: F,
@@ -54,6 +61,7 @@ pub(super) fn time<F: FnMut() -> anyhow::Result<()>>(
     let mut ms = Vec::with_capacity(iters);
     let cpu0 = thread_cpu_ns();
     for _ in 0..iters {
+        std::thread::sleep(PAUSE);
         let t0 = Instant::now();
         f()?;
         ms.push(t0.elapsed().as_secs_f64() * 1e3);

@@ -4,7 +4,7 @@ argv: MODEL ITERS THREADS SHAPE [SHAPE ...] (SHAPE like 1x3x480x640); prints
 {"median_ms": .., "p90_ms": .., "min_ms": .., "cpu_ms_mean": ..}. Inputs are zeros:
 latency does not depend on them. cpu_ms_mean is this thread's CPU time per timed run
 from /proc/thread-self/schedstat (null without it), read as bench_timing.rs reads it
-for tract: once before and once after the timed runs.
+for tract: once before and once after the timed runs (which are 2 ms apart, as there).
 """
 import json
 import sys
@@ -34,6 +34,7 @@ for _ in range(3):
 times = []
 cpu0 = thread_cpu_ns()
 for _ in range(iters):
+    time.sleep(0.002)  # the pause bench_timing.rs makes between timed runs
     t0 = time.perf_counter()
     sess.run(None, feeds)
     times.append((time.perf_counter() - t0) * 1000.0)
