@@ -5,7 +5,8 @@
 //! - [`inference`]: with `rewrite`, the only files that import tract; the
 //!   [`Inference`] trait and [`TractModel`] (load once, fixed input facts, optimised,
 //!   state reused per call).
-//! - `rewrite`: load-time graph rewrites (the leading `AveragePool` lifted out).
+//! - `rewrite`: load-time graph rewrites that keep the outputs (the leading
+//!   `AveragePool` lifted out, 1–2-output convs as taps, global max as a max pool).
 //! - [`frame`]: a frame as model input, full-size or pooled straight from its bytes.
 //! - [`hulk`]: frame → four heatmaps → p̂_l, p̂_r, p̂_pull, p̂_hold with confidences.
 //! - [`loki`]: crop → θ̂ and recentred point, batched over keypoints.
