@@ -41,6 +41,22 @@ pub struct PlannerConfig {
     /// no number; 130 px is about 5 cm on the default camera, the pull that untied a
     /// knot in the cable-physics probe.
     pub pull_px: f64,
+    /// Which arm pulls in a Node Deletion (the other holds).
+    pub pull_arm: PullArm,
+}
+
+/// The Node Deletion's arm assignment.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum PullArm {
+    /// The paper's (Sec. IV-B): the left arm pulls, the right arm holds, wherever p̂_pull
+    /// lies. When p̂_pull is right of p̂_hold the left arm reaches across the right
+    /// one, and the jaws can collide (failure A).
+    #[default]
+    Left,
+    /// The arm on p̂_pull's side pulls: the left arm when p̂_pull is left of p̂_hold,
+    /// else the right arm, so the arms never reach across each other. Not the paper's.
+    Auto,
 }
 
 impl Default for PlannerConfig {
@@ -50,6 +66,7 @@ impl Default for PlannerConfig {
             w_c: [320.0, 240.0],
             w_r: [520.0, 240.0],
             pull_px: 130.0,
+            pull_arm: PullArm::Left,
         }
     }
 }
@@ -159,7 +176,8 @@ impl PlannerConfig {
     }
 
     /// Node Deletion (Sec. IV-B): the right arm holds p̂_hold, the left arm grasps p̂_pull
-    /// and pulls by n, |n| = `pull_px`, pointing away from p̂_hold.
+    /// and pulls by n, |n| = `pull_px`, pointing away from p̂_hold (the arms swap with
+    /// [`PullArm::Auto`] when p̂_pull is right of p̂_hold).
     /// a_l = (p̂_pull, θ̂_pull, n_x, n_y, 0, 1), a_r = (p̂_hold, θ̂_hold, 0, 0, 0, 1).
     pub fn node_deletion(&self, pull: Grasp, hold: Grasp) -> Result<Bilateral, PlannerError> {
         finite("the pull point", &pull)?;
@@ -173,15 +191,19 @@ impl PlannerConfig {
             });
         }
         let n = away * (self.pull_px / norm);
-        Ok(Bilateral {
-            left: Some(tuple(pull.point, pull.theta_deg, n, 0.0, true)),
-            right: Some(tuple(
-                hold.point,
-                hold.theta_deg,
-                Vector2::zeros(),
-                0.0,
-                true,
-            )),
+        let pulling = tuple(pull.point, pull.theta_deg, n, 0.0, true);
+        let holding = tuple(hold.point, hold.theta_deg, Vector2::zeros(), 0.0, true);
+        let right_pulls = self.pull_arm == PullArm::Auto && pull.point.x > hold.point.x;
+        Ok(if right_pulls {
+            Bilateral {
+                left: Some(holding),
+                right: Some(pulling),
+            }
+        } else {
+            Bilateral {
+                left: Some(pulling),
+                right: Some(holding),
+            }
         })
     }
 
@@ -313,6 +335,29 @@ mod tests {
             p.node_deletion(g(f64::NAN, 1.0, 0.0), g(1.0, 1.0, 0.0)),
             Err(PlannerError::NonFinite("the pull point"))
         );
+    }
+
+    #[test]
+    fn node_deletion_with_auto_arms_pulls_with_the_arm_on_the_pull_side() {
+        let p = PlannerConfig {
+            pull_px: 100.0,
+            pull_arm: PullArm::Auto,
+            ..PlannerConfig::default()
+        };
+        // Pull right of hold: the right arm pulls (+x, +y away from hold), the left holds.
+        let b = p
+            .node_deletion(g(330.0, 280.0, 53.13), g(300.0, 240.0, 143.13))
+            .unwrap();
+        assert_eq!(b.left, Some(t(300.0, 240.0, 143.13, 0.0, 0.0, 0.0, true)));
+        let r = b.right.unwrap();
+        assert!((r.dx - 60.0).abs() < 1e-9 && (r.dy - 80.0).abs() < 1e-9);
+        assert_eq!((r.x, r.y), (330.0, 280.0));
+        // Pull left of hold: the paper's assignment.
+        let b = p
+            .node_deletion(g(270.0, 280.0, 0.0), g(300.0, 240.0, 90.0))
+            .unwrap();
+        assert_eq!(b.left.unwrap().x, 270.0);
+        assert_eq!(b.right, Some(t(300.0, 240.0, 90.0, 0.0, 0.0, 0.0, true)));
     }
 
     #[test]

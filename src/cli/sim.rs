@@ -1,6 +1,6 @@
 //! `untangle sim [--tier T|--all] [--trials N] [--policy P|--all] [--seed S]
 //! [--perception learned|oracle] [--out DIR] [--frames DIR] [--json]
-//! [--transport lockstep|udp] [--confirm [key|pedal]]`: closed-loop trials on the HIL
+//! [--transport lockstep|udp] [--confirm [key|pedal]] [--pull-arm left|auto]`: closed-loop trials on the HIL
 //! rig, scored by its referee, reported as the paper's Table I.
 //!
 //! SIGINT / SIGTERM: the trial finishes the servo tick in progress, the arms hold, lift
@@ -15,6 +15,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 use untangle::operator::gate::{Gate, KeyGate, NoGate};
 use untangle::operator::{StopCause, StopFlag};
+use untangle::planner::PullArm;
 use untangle::sim::perceive::{Eyes, SourceSpec};
 use untangle::sim::realtime::RealTimeStats;
 use untangle::sim::run::{self, Run, TransportKind, scene_for};
@@ -96,6 +97,16 @@ pub struct SimArgs {
     /// The pedal's GPIO line as CHIP:LINE, e.g. /dev/gpiochip0:17 (high while pressed).
     #[arg(long)]
     pedal_line: Option<String>,
+    /// Which arm pulls in a Node Deletion: `left` (the paper's) or `auto` (the arm on the
+    /// pull point's side, so the arms never reach across each other).
+    #[arg(long, value_enum, default_value_t = PullArmMode::Left)]
+    pull_arm: PullArmMode,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum PullArmMode {
+    Left,
+    Auto,
 }
 
 /// SIGINT and SIGTERM raise `stop`; a second one while stopping exits at once with
@@ -236,7 +247,11 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         TransportMode::Lockstep => TransportKind::Lockstep,
         TransportMode::Udp => TransportKind::Udp,
     };
-    let setup = Setup::hil().context("calibrating the HIL rig")?;
+    let mut setup = Setup::hil().context("calibrating the HIL rig")?;
+    setup.planner.pull_arm = match args.pull_arm {
+        PullArmMode::Left => PullArm::Left,
+        PullArmMode::Auto => PullArm::Auto,
+    };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create --out {}", args.out.display()))?;
     let total = tiers.len() * policies.len() * args.trials as usize;

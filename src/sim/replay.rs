@@ -83,7 +83,12 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
         .as_u64()
         .and_then(|v| u32::try_from(v).ok())
         .ok_or_else(|| bad(format!("{TOPIC_TRIAL}: no max_actions")))?;
-    let setup = Setup::hil().map_err(|e| bad(format!("calibration: {e}")))?;
+    let mut setup = Setup::hil().map_err(|e| bad(format!("calibration: {e}")))?;
+    // Logs written before the planner was recorded used the default one.
+    if let Some(p) = trial.get("planner") {
+        setup.planner = serde_json::from_value(p.clone())
+            .map_err(|e| bad(format!("{TOPIC_TRIAL}: planner: {e}")))?;
+    }
     let mut eyes = Eyes::new(
         source
             .build(seed)

@@ -185,7 +185,12 @@ pub fn run_wrapped<L: Link>(
     tx.json(
         TOPIC_TRIAL,
         0,
-        &json!({ "spec": run.spec, "perception": run.source, "transport": run.transport }),
+        &json!({
+            "spec": run.spec,
+            "perception": run.source,
+            "transport": run.transport,
+            "planner": run.setup.planner,
+        }),
     );
     let frames = match &run.frames {
         Some(dir) => Some(FrameWriter::create(dir).map_err(RunError::Frames)?),
