@@ -127,11 +127,13 @@ fn heldout_states(want: usize) -> Vec<State> {
 ///
 /// HULK's endpoint errors are bimodal (right, ~1–3 px, or on the wrong end/strand), so the
 /// test checks the rate within 8 px, robust on a few scenes, rather than the median. The
-/// card's 85 % is with the joint endpoint decode (perception/hulk/endpoints.rs); the
-/// per-map decode it replaced measured 47 % here, below this test's 60 %.
-const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.85;
-const HULK_PULL_MEDIAN_PX: f64 = 34.3;
-const HULK_HOLD_MEDIAN_PX: f64 = 29.3;
+/// card's figures (seed 900, 2026-12-15: the 2×2-pooled U-net, joint endpoint and
+/// pull/hold decodes, perception/hulk/) are 92 % within 8 px, pull 17.9 px, hold 39.8 px;
+/// here (16 states of seed 977) it measured 100 %, 0.7 px, 9.9 px, 24.0 px, the previous
+/// model 82 %, 1.2 px, 23.0 px, 39.9 px, and the per-map endpoint decode 47 %, below 67 %.
+const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.92;
+const HULK_PULL_MEDIAN_PX: f64 = 17.9;
+const HULK_HOLD_MEDIAN_PX: f64 = 39.8;
 const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 const SPIDERMAN_PAIR_ACCURACY: f64 = 0.83;

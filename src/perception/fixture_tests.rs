@@ -38,7 +38,9 @@ fn hulk_scene() -> RgbImage {
     blob(&mut img, 100, 50, [true, false, false]); // left: red
     blob(&mut img, 520, 400, [false, true, false]); // right: green
     blob(&mut img, 300, 260, [false, false, true]); // pull: blue
-    blob(&mut img, 410, 130, [true, true, true]); // hold: white
+    // hold: white, 85 px from the pull (pull and hold are decoded as a pair 20-110 px
+    // apart, as the labels' Node Deletions are: perception/hulk/pull_hold.rs).
+    blob(&mut img, 360, 200, [true, true, true]);
     img
 }
 
@@ -50,7 +52,7 @@ fn hulk_fixture_peaks_decode_to_the_known_pixels() {
         (100.0, 50.0),
         (520.0, 400.0),
         (300.0, 260.0),
-        (410.0, 130.0),
+        (360.0, 200.0),
     ];
     for (got, (x, y)) in k.as_array().iter().zip(want) {
         assert!(
@@ -75,7 +77,7 @@ fn hulk_stride_two_output_maps_back_to_image_pixels() {
         (100.0, 50.0),
         (520.0, 400.0),
         (300.0, 260.0),
-        (410.0, 130.0),
+        (360.0, 200.0),
     ];
     for (got, (x, y)) in k.as_array().iter().zip(want) {
         assert!(
@@ -260,15 +262,17 @@ fn lifted_input_pool_gives_the_files_outputs() {
         let path = models.join(file);
         let mut lifted = TractModel::load(&path, &spec).unwrap();
         let mut plain = TractModel::load_with(&path, &spec, false).unwrap();
-        assert_eq!((lifted.input_pool(), plain.input_pool()), (4, 1), "{file}");
+        // HULK (2026-12-15) reads the frame 2×2-pooled, LOKI and the embedder 4×4.
+        let k = if file == "hulk.onnx" { 2 } else { 4 };
+        assert_eq!((lifted.input_pool(), plain.input_pool()), (k, 1), "{file}");
         let want = plain.run(std::slice::from_ref(input)).unwrap();
         let got = lifted.run(std::slice::from_ref(input)).unwrap();
         let [n, c, h, w] = input.shape[..] else {
             unreachable!()
         };
-        let mut pooled = vec![0.0; n * c * (h / 4) * (w / 4)];
-        frame::pool_nchw(&input.data, [n, c, h, w], 4, &mut pooled);
-        let pooled = Tensor::new(vec![n, c, h / 4, w / 4], pooled).unwrap();
+        let mut pooled = vec![0.0; n * c * (h / k) * (w / k)];
+        frame::pool_nchw(&input.data, [n, c, h, w], k, &mut pooled);
+        let pooled = Tensor::new(vec![n, c, h / k, w / k], pooled).unwrap();
         let from_pooled = lifted.run(&[pooled]).unwrap();
         for (g, p) in got.iter().zip(&from_pooled) {
             assert_eq!(g, p, "{file}: full-size and pre-pooled input differ");
@@ -288,7 +292,7 @@ fn lifted_input_pool_gives_the_files_outputs() {
             .run(&[Tensor::zeros(vec![1, 3, 10, 10])])
             .unwrap_err();
         assert_eq!(e.kind(), ErrorKind::Shape);
-        assert!(e.to_string().contains("4×4-pooled"), "{e}");
+        assert!(e.to_string().contains(&format!("{k}×{k}-pooled")), "{e}");
     }
     // The HULK fixture has no leading pool: nothing is lifted.
     let fixture = TractModel::load(&fixtures().join("hulk.onnx"), &hulk::input_spec()).unwrap();
