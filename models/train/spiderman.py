@@ -1,20 +1,32 @@
 """Trains SPiDERMan's density comparison (Sec. V-B) in the embedding form:
 spiderman_embed.onnx ([1,3,480,640] -> [1,D]) + spiderman_compare.onnx ([1,2D] -> [1,2]).
 
-    python models/train/spiderman.py --data /work/data/spiderman --seed 0 \
-        --out-embed models/spiderman_embed.onnx --out-compare models/spiderman_compare.onnx
+    python models/train/spiderman.py --data /work/data/s4 /work/data/s5 --limit 2000 \
+        --val /work/data/val900 --val-ref /work/data/val900_ref --cache /work/data/cache \
+        --arch m --seed 0 --out-embed models/spiderman_embed.onnx \
+        --out-compare models/spiderman_compare.onnx
 
 Architecture (ours; the paper's is a 6-channel ResNet-18 on the stacked pair): a frame is
 embedded once (AveragePool(4) to 160x120, a small conv net, global mean + max pooling,
 linear -> D); the comparison is logits = W (e1 - e2) (no bias), so d(I1, I2) and d(I2, I1)
-are exact complements and a decision costs one backbone pass per new frame. Trained with
-binary cross-entropy (as the paper) on every ordered pair of a batch whose densities
-differ (HIL density, hil/src/density.rs), which includes the consecutive-step pairs of the
-oracle's untangling runs. Augmentation: image adjustments and affine transforms (density is
-invariant to them).
+are exact complements and a decision costs one backbone pass per new frame.
+
+Loss: binary cross-entropy (as the paper) on every ordered pair of a batch whose densities
+(HIL density, hil/src/density.rs) differ by more than TIE — which includes the
+consecutive-step pairs of the oracle's untangling runs when they share a batch — plus an
+auxiliary regression (weight --aux) of the scalar score s(I) = w . e(I) onto the density
+through a learned affine map: the label is a scalar, so every scene carries its own
+supervision, not only its ordering against the other 31 of its batch. Augmentation (the
+paper's): image adjustments and affine transforms (rotation, mirror, scale, shift),
+density being invariant to them.
+
+Inputs are cached as the pooled 160x120 frames rounded to uint8 (`--cache`), so training
+reads thousands of scenes from memory; the exported graph pools the full frame itself.
+Evaluation (held-out figures, the Eq. 4 reference comparison): spiderman_eval.py.
 """
 import argparse
 import json
+import os
 import time
 
 import numpy as np
@@ -23,11 +35,20 @@ import torch.nn as nn
 import torch.nn.functional as F
 
 import common
+import spiderman_eval
 
 POOL = 4
 W, H = common.FRAME_W // POOL, common.FRAME_H // POOL
 D = 16
-TIE = 0.05  # |Δdensity| below this: no order to learn
+TIE = spiderman_eval.TIE
+
+# Backbones: (channels, stride) of each 3x3 conv (BatchNorm + ReLU after each); channel
+# counts are multiples of 16 (tract's kernels). "s" is the model shipped on 2026-12-14.
+ARCHS = {
+    "s": [(16, 2), (32, 2), (32, 1), (64, 2), (64, 1), (128, 2), (128, 1)],
+    "m": [(16, 2), (32, 1), (32, 2), (64, 1), (64, 2), (128, 2), (128, 1)],
+    "m2": [(16, 2), (32, 1), (32, 2), (64, 1), (64, 2), (64, 1), (128, 2), (128, 1), (128, 1)],
+}
 
 
 def block(cin, cout, stride=1):
@@ -36,12 +57,14 @@ def block(cin, cout, stride=1):
 
 
 class EmbedNet(nn.Module):
-    def __init__(self, c=16):
+    def __init__(self, arch="s"):
         super().__init__()
-        self.f = nn.Sequential(block(3, c, 2), block(c, 2 * c, 2), block(2 * c, 2 * c),
-                               block(2 * c, 4 * c, 2), block(4 * c, 4 * c),
-                               block(4 * c, 8 * c, 2), block(8 * c, 8 * c))
-        self.fc = nn.Linear(16 * c, D)
+        layers, cin = [], 3
+        for cout, stride in ARCHS[arch]:
+            layers.append(block(cin, cout, stride))
+            cin = cout
+        self.f = nn.Sequential(*layers)
+        self.fc = nn.Linear(2 * cin, D)
 
     def forward(self, x):
         f = self.f(x)
@@ -74,133 +97,145 @@ class ExportedEmbed(nn.Module):
         return self.net(self.pool(image))
 
 
-def load(data):
-    rows = common.read_jsonl(f"{data}/labels.jsonl", "image")
-    xs = np.zeros((len(rows), 3, H, W), dtype=np.float16)
+def cached_frames(data, rows, cache):
+    """Pooled frames of `rows` as uint8 [N, 3, H, W], from `cache` (an .npz per data set,
+    extended when the set has grown) or from the PNGs."""
+    path = None
+    if cache:
+        os.makedirs(cache, exist_ok=True)
+        path = os.path.join(cache, os.path.basename(os.path.normpath(data)) + ".npz")
+    old = np.load(path)["x"] if path and os.path.exists(path) else np.zeros((0, 3, H, W))
+    xs = np.zeros((len(rows), 3, H, W), dtype=np.uint8)
+    n0 = min(len(old), len(rows))
+    xs[:n0] = old[:n0]
+    for i in range(n0, len(rows)):
+        x = common.pool_u8(common.load_png(f"{data}/{rows[i]['image']}"), POOL)
+        xs[i] = np.round(x * 255.0)
+    if path and len(rows) > len(old):
+        np.savez(path + ".tmp.npz", x=xs)
+        os.replace(path + ".tmp.npz", path)
+    return xs
+
+
+def load(data, cache=None, limit=None):
+    """Rows (labels.jsonl, the first `limit`), their pooled uint8 frames, densities."""
+    rows = common.read_jsonl(f"{data}/labels.jsonl", "image")[:limit]
     for i, r in enumerate(rows):
-        xs[i] = common.pool_u8(common.load_png(f"{data}/{r['image']}"), POOL)
+        if r["id"] != i:
+            raise ValueError(f"{data}/labels.jsonl: row {i} has id {r['id']}")
+    xs = cached_frames(data, rows, cache)
     dens = torch.tensor([r["truth"]["density"] for r in rows], dtype=torch.float32)
     return rows, torch.from_numpy(xs), dens
 
 
 def augment(x, gen):
-    b = x.shape[0]
-    a, _ = common.affine_matrices(b, gen, 180.0, (0.9, 1.1), 20.0, W, H)
+    """uint8 batch -> float in [0, 1], mirrored at random, rotated/scaled/shifted, then
+    the image adjustments."""
+    x = x.float() / 255.0
+    flip = torch.rand(x.shape[0], generator=gen) < 0.5
+    x = torch.where(flip[:, None, None, None], x.flip(3), x)
+    a, _ = common.affine_matrices(x.shape[0], gen, 180.0, (0.9, 1.1), 20.0, W, H)
     return common.photometric(common.warp(x, a), gen)
 
 
-def embed_all(net, x):
-    net.eval()
-    out = []
-    with torch.no_grad():
-        for i in range(0, len(x), 32):
-            out.append(net(x[i:i + 32].float()))
-    return torch.cat(out)
-
-
-def evaluate(net, cmp, data, ref_id=None):
-    rows, x, dens = load(data)
-    e = embed_all(net, x)
-    with torch.no_grad():
-        s = cmp.score(e[:, None, :], e[None, :, :])  # s[i, j] > 0 <=> d(I_i, I_j)
+def pair_loss(s, dens):
+    """BCE of sigmoid(s_i - s_j) against [dens_i > dens_j] on the ordered pairs of a batch
+    whose densities differ by more than TIE; None when there are none."""
     dd = dens[:, None] - dens[None, :]
     valid = dd.abs() > TIE
-    acc = ((s > 0) == (dd > 0))[valid].float().mean().item()
-    pairs = [p for p in common.read_jsonl(f"{data}/pairs.jsonl")
-             if p["a"] < len(rows) and p["b"] < len(rows)]
-    cons = [(p["a"], p["b"]) for p in pairs if abs(dens[p["a"]] - dens[p["b"]]) > TIE]
-    cons_acc = float(np.mean([(s[a, b] > 0).item() == (dens[a] > dens[b]).item()
-                              for a, b in cons])) if cons else None
-    res = {"scenes": len(rows), "pair_accuracy": acc, "pairs": int(valid.sum()),
-           "consecutive_pair_accuracy": cons_acc, "consecutive_pairs": len(cons)}
-    if ref_id is not None:
-        # Eq. 4: d(I_ref, I_t'), I_ref a knot-free one-crossing image (density 1).
-        ref_e = ref_id if torch.is_tensor(ref_id) else e[ref_id]
-        with torch.no_grad():
-            d_ref = (cmp.score(ref_e[None, :], e) > 0).numpy()
-        lower = (dens < 1.0 - TIE).numpy()
-        unt = np.array([r["truth"]["untangled"] for r in rows])
-        res["reference_accuracy_vs_density"] = float((d_ref == lower).mean())
-        res["reference_accuracy_vs_untangled"] = float((d_ref == unt).mean())
-        res["reference_untangled_scenes"] = int(unt.sum())
-    return res
+    if valid.sum() == 0:
+        return None
+    sd = s[:, None] - s[None, :]
+    return F.binary_cross_entropy_with_logits(sd[valid], (dd[valid] > 0).float())
 
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--data", required=True)
+    ap.add_argument("--data", required=True, nargs="+")
+    ap.add_argument("--limit", type=int, help="first N scenes of each --data set")
     ap.add_argument("--val")
+    ap.add_argument("--val-ref", help="I_ref rendered in the look of each --val scene")
+    ap.add_argument("--cache", help="directory of pooled uint8 frame caches")
+    ap.add_argument("--arch", default="s", choices=sorted(ARCHS))
+    ap.add_argument("--aux", type=float, default=0.5, help="weight of the density regression")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out-embed", required=True)
     ap.add_argument("--out-compare", required=True)
     ap.add_argument("--epochs", type=int, default=30)
-    ap.add_argument("--batch", type=int, default=24)
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--minutes", type=float, default=1e9)
+    ap.add_argument("--batch", type=int, default=32)
+    ap.add_argument("--lr", type=float, default=2e-3)
+    ap.add_argument("--init", help="continue from the .pt a previous run saved")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--minutes", type=float, default=1e9,
+                    help="stop after the epoch that passes this (the schedule is not cut)")
     args = ap.parse_args()
     common.setup(args.seed, args.threads)
     t = common.Timer()
-    rows, x, dens = load(args.data)
-    print(f"loaded {len(x)} scenes in {t}; density range {dens.min():.2f}..{dens.max():.2f}",
+    sets = [load(d, args.cache, args.limit) for d in args.data]
+    x = torch.cat([s[1] for s in sets])
+    dens = torch.cat([s[2] for s in sets])
+    sizes = {d: len(s[0]) for d, s in zip(args.data, sets)}
+    print(f"loaded {sizes} = {len(x)} scenes in {t}; density {dens.min():.2f}..{dens.max():.2f}",
           flush=True)
-    net, cmp = EmbedNet(), Compare()
-    params = list(net.parameters()) + list(cmp.parameters())
-    opt = torch.optim.AdamW(params, lr=2e-3, weight_decay=1e-4)
-    steps = args.epochs * ((len(x) + args.batch - 1) // args.batch)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=2e-3, total_steps=steps)
+    val = load(args.val, args.cache) if args.val else None
+    net, cmp = EmbedNet(args.arch), Compare()
+    affine = nn.Parameter(torch.tensor([1.0, 0.0]))  # density ~ a * s + b (aux loss only)
+    if args.init:
+        state = torch.load(args.init)
+        net.load_state_dict(state["net"])
+        cmp.load_state_dict(state["cmp"])
+        affine.data.copy_(state["affine"])
+    n_params = sum(p.numel() for p in net.parameters())
+    params = list(net.parameters()) + list(cmp.parameters()) + [affine]
+    opt = torch.optim.AdamW(params, lr=args.lr, weight_decay=1e-4)
+    per_epoch = len(x) // args.batch
+    steps = args.epochs * per_epoch
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=args.lr, total_steps=steps)
     gen = torch.Generator().manual_seed(args.seed)
-    done = 0
+    log = []
     for epoch in range(args.epochs):
         net.train()
         perm = torch.randperm(len(x), generator=gen)
-        tot, n = 0.0, 0
-        for i in range(0, len(x), args.batch):
-            idx = perm[i:i + args.batch]
-            e = net(augment(x[idx].float(), gen))
-            s = cmp.score(e[:, None, :], e[None, :, :])
-            dd = dens[idx][:, None] - dens[idx][None, :]
-            valid = dd.abs() > TIE
-            if valid.sum() == 0:
-                continue
-            loss = F.binary_cross_entropy_with_logits(s[valid], (dd[valid] > 0).float())
+        tot, tot_aux, n = 0.0, 0.0, 0
+        for i in range(per_epoch):
+            idx = perm[i * args.batch:(i + 1) * args.batch]
+            s = cmp.w @ net(augment(x[idx], gen)).T  # the scalar score of each scene
+            lp = pair_loss(s, dens[idx])
+            la = F.smooth_l1_loss(affine[0] * s + affine[1], dens[idx])
+            loss = la * args.aux if lp is None else lp + args.aux * la
             opt.zero_grad()
             loss.backward()
             opt.step()
-            if done < steps - 1:
-                sched.step()
-            done += 1
-            tot += loss.item()
+            sched.step()
+            tot += 0.0 if lp is None else lp.item()
+            tot_aux += la.item()
             n += 1
-        print(f"epoch {epoch} loss {tot / max(n, 1):.4f} ({t})", flush=True)
+        line = {"epoch": epoch, "pair_loss": tot / n, "aux_loss": tot_aux / n, "time": str(t)}
+        if val is not None and (epoch % 3 == 2 or epoch == args.epochs - 1):
+            line["val_pair_accuracy"] = spiderman_eval.evaluate(net, cmp, *val)["pair_accuracy"]
+        log.append(line)
+        print(json.dumps(line), flush=True)
         if (time.time() - t.t0) / 60 > args.minutes:
             print("time budget reached", flush=True)
             break
     net.eval()
-    res = {"train": evaluate(net, cmp, args.data)}
-    if args.val:
-        res["heldout"] = evaluate(net, cmp, args.val, ref_id=reference(args.data, net))
+    torch.save({"net": net.state_dict(), "cmp": cmp.state_dict(), "affine": affine.data},
+               args.out_embed + ".pt")
+    res = {"train": spiderman_eval.evaluate(net, cmp, *sets[0], data=args.data[0])}
+    if val is not None:
+        ref = spiderman_eval.load_refs(args.val_ref, len(val[0])) if args.val_ref else None
+        res["heldout"] = spiderman_eval.evaluate(net, cmp, *val, data=args.val, refs=ref)
     eb = common.export(ExportedEmbed(net), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),
                        args.out_embed, ["image"], ["embedding"])
     cb = common.export(cmp, torch.zeros(1, 2 * D), args.out_compare, ["pair_embedding"],
                        ["logits"])
-    res.update({"bytes_embed": eb, "bytes_compare": cb, "seed": args.seed,
-                "epochs_run": epoch + 1, "train_time": str(t), "data": args.data, "D": D})
-    print(json.dumps(res, indent=1))
+    res.update({"bytes_embed": eb, "bytes_compare": cb, "seed": args.seed, "arch": args.arch,
+                "params": n_params, "epochs_run": epoch + 1, "train_time": str(t),
+                "data": sizes, "init": args.init, "aux": args.aux, "batch": args.batch, "lr": args.lr, "D": D,
+                "log": log})
+    print(json.dumps({k: v for k, v in res.items() if k != "log"}, indent=1))
     with open(args.out_embed + ".metrics.json", "w") as f:
         json.dump(res, f, indent=1)
-
-
-def reference(data, net):
-    """Embedding of I_ref: the training set's first knot-free one-crossing scene."""
-    rows = common.read_jsonl(f"{data}/labels.jsonl", "image")
-    cands = [r for r in rows if r["truth"]["untangled"] and len(r["truth"]["crossings"]) == 1]
-    if not cands:
-        return None
-    r = cands[0]
-    print(f"I_ref = {r['image']} of {data}", flush=True)
-    x = torch.from_numpy(common.pool_u8(common.load_png(f"{data}/{r['image']}"), POOL))[None]
-    with torch.no_grad():
-        return net(x)[0]
 
 
 if __name__ == "__main__":

@@ -5,11 +5,14 @@
 use super::{EpisodeConfig, Episodes, State, wrap180};
 use crate::perception::Tensor;
 use crate::perception::crosscheck::{compare_path_with_ort, python_with};
-use crate::perception::spiderman::{EmbeddingModel, denser};
+use crate::perception::spiderman::{DensityKey, DensityModel, EmbeddingModel, denser};
 use crate::perception::{
     LearnedPerception, ModelConfig, Perceive, Px, hulk, image_to_nchw, load_density_model, loki,
 };
+use crate::sim::reference::reference_world;
 use std::path::PathBuf;
+use untangle_hil::camera::Camera;
+use untangle_hil::render::{Look, Renderer};
 
 /// Dataset seed of the held-out scenes: training used seeds 1 and 2, the cards' held-out
 /// sets 900 and 901 (world seeds are seed·10⁶ + episode, so the ranges are disjoint).
@@ -136,7 +139,12 @@ const HULK_PULL_MEDIAN_PX: f64 = 17.9;
 const HULK_HOLD_MEDIAN_PX: f64 = 39.8;
 const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
-const SPIDERMAN_PAIR_ACCURACY: f64 = 0.83;
+/// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
+/// and the Eq. 4 reference comparison's balanced accuracy (see [`reference_figures`]).
+const SPIDERMAN_PAIR_ACCURACY: f64 = 0.88;
+const SPIDERMAN_REFERENCE_BALANCED: f64 = 0.89;
+/// |Δdensity| at or below which a pair has no order (models/train/spiderman_eval.py).
+const SPIDERMAN_TIE: f64 = 0.05;
 
 #[test]
 fn shipped_models_meet_their_cards_on_held_out_scenes() {
@@ -186,7 +194,7 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
     for (si, ki) in states.iter().zip(&keys) {
         for (sj, kj) in states.iter().zip(&keys) {
             let dd = si.truth.density - sj.truth.density;
-            if dd.abs() <= 0.05 {
+            if dd.abs() <= SPIDERMAN_TIE {
                 continue;
             }
             pairs += 1;
@@ -194,12 +202,15 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
         }
     }
     let acc = right as f64 / pairs.max(1) as f64;
+    let (r_unt, r_bal, r_below, r_above) = reference_figures(density.as_mut(), &states, &keys);
     let (e, pu, ho) = (median(ends.clone()), median(pulls), median(holds));
     let (a, l) = (median(angles), median(lines));
     let within = ends.iter().filter(|d| **d <= 8.0).count() as f64 / ends.len() as f64;
     eprintln!(
         "held-out ({} states): HULK endpoints {e:.1} px ({within:.2} within 8 px), pull {pu:.1} px, hold {ho:.1} px; \
-         LOKI angle {a:.1}°, centre line {l:.2} px; SPiDERMan {right}/{pairs} = {acc:.2}",
+         LOKI angle {a:.1}°, centre line {l:.2} px; SPiDERMan {right}/{pairs} = {acc:.2}, \
+         Eq. 4 reference: {r_unt:.2} agree with untangled, balanced {r_bal:.2} ({r_below} states below \
+         I_ref's density, {r_above} above)",
         states.len()
     );
     assert!(
@@ -221,4 +232,55 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
     );
     assert!(pairs >= 10, "{pairs} pairs");
     assert!(acc >= SPIDERMAN_PAIR_ACCURACY - 0.15, "SPiDERMan {acc:.2}");
+    assert!(
+        r_below >= 1 && r_above >= 1,
+        "Eq. 4: {r_below} states below I_ref's density, {r_above} above"
+    );
+    assert!(
+        r_bal >= SPIDERMAN_REFERENCE_BALANCED - 0.2,
+        "SPiDERMan Eq. 4 reference comparison: balanced {r_bal:.2}"
+    );
+}
+
+/// Eq. 4's second term on held-out states: d(I_ref, I_t), I_ref being `sim::reference`'s
+/// one-crossing knot-free cable rendered in the state's own look, as a trial renders it.
+/// Returns (agreement with the ground truth `untangled`, balanced accuracy against
+/// [density < 1] on the states whose density is not within the tie of I_ref's 1, and the
+/// numbers of such states below and above 1). Balanced, so a model that never (or always)
+/// says untangled scores 0.5.
+fn reference_figures(
+    density: &mut dyn DensityModel,
+    states: &[State],
+    keys: &[DensityKey],
+) -> (f64, f64, usize, usize) {
+    // Episodes draws one Look per state, in order, from its look_rng: a clone of a fresh
+    // one replays the held-out states' looks.
+    let mut looks = Episodes::new(EpisodeConfig {
+        seed: HELDOUT_SEED,
+        steps: 2,
+    })
+    .unwrap()
+    .look_rng
+    .clone();
+    let camera = Camera::overhead(640, 480);
+    let world = reference_world(&camera).unwrap();
+    let mut renderer = Renderer::new(camera).unwrap();
+    let (mut agree, mut below, mut above, mut below_ok, mut above_ok) = (0, 0, 0, 0, 0);
+    for (s, k) in states.iter().zip(keys) {
+        let look = Look::sample(&mut looks);
+        let r = renderer.render_world(&world, &look).unwrap();
+        let rk = density.prepare(&image_to_nchw(&r)).unwrap();
+        let untangled = denser(density, &rk, k).unwrap();
+        agree += usize::from(untangled == s.truth.untangled);
+        if s.truth.density < 1.0 - SPIDERMAN_TIE {
+            below += 1;
+            below_ok += usize::from(untangled);
+        } else if s.truth.density > 1.0 + SPIDERMAN_TIE {
+            above += 1;
+            above_ok += usize::from(!untangled);
+        }
+    }
+    let rate = |ok: usize, n: usize| ok as f64 / n.max(1) as f64;
+    let balanced = 0.5 * (rate(below_ok, below) + rate(above_ok, above));
+    (rate(agree, states.len()), balanced, below, above)
 }
