@@ -7,19 +7,15 @@
 //! --steps); `models/train/spiderman_eval.py --refs OUT` compares each with its state.
 //!
 //! `dataset::Episodes` draws one `Look` per state, in order, from
-//! ChaCha8(SEED ^ 0x5eed_100c) (src/dataset/mod.rs); this replays that stream. The model
-//! test (src/dataset/model_tests.rs) replays it from the `Episodes` itself.
+//! `dataset::look_stream(SEED)`; this replays that stream. The model test
+//! (src/dataset/model_tests.rs) replays it from the `Episodes` itself.
 
 use anyhow::{Context, Result, bail};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use std::path::PathBuf;
+use untangle::dataset::look_stream;
 use untangle::sim::reference::reference_world;
 use untangle_hil::camera::Camera;
 use untangle_hil::render::{Look, Renderer};
-
-/// Seed of the look stream of dataset seed `seed` (as `dataset::Episodes::new`).
-const LOOK_STREAM: u64 = 0x5eed_100c;
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -36,7 +32,7 @@ fn main() -> Result<()> {
     let camera = Camera::overhead(640, 480);
     let world = reference_world(&camera)?;
     let mut renderer = Renderer::new(camera)?;
-    let mut looks = ChaCha8Rng::seed_from_u64(seed ^ LOOK_STREAM);
+    let mut looks = look_stream(seed);
     for i in 0..n {
         let look = Look::sample(&mut looks);
         let path = out.join(format!("{i:06}.png"));

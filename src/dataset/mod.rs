@@ -113,6 +113,13 @@ pub struct Episodes {
     pub failed_steps: usize,
 }
 
+/// The looks (lighting, textures, camera noise) of a dataset of seed `seed` come, one per
+/// state in order, from this stream; a tool that renders more images in a dataset's looks
+/// (I_ref in each scene's look, `examples/spiderman_references.rs`) replays it.
+pub fn look_stream(seed: u64) -> ChaCha8Rng {
+    ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_100c)
+}
+
 impl Episodes {
     pub fn new(cfg: EpisodeConfig) -> Result<Self, DatasetError> {
         let camera = Camera::overhead(640, 480);
@@ -122,7 +129,7 @@ impl Episodes {
             cfg,
             camera,
             renderer,
-            look_rng: ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x5eed_100c),
+            look_rng: look_stream(cfg.seed),
             next_episode: 0,
             skipped: [0; 4],
             failed_steps: 0,
