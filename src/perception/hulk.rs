@@ -204,6 +204,35 @@ mod tests {
             .collect()
     }
 
+    /// The shipped output geometry: 80×60 cells of stride 8.
+    pub(super) const GRID: Grid = Grid {
+        w: 80,
+        rows: 60,
+        s: 8,
+    };
+
+    /// A map on [`GRID`] of Gaussian blobs, σ = 1 cell: centres in cells, weight = peak
+    /// value (overlapping blobs take the larger value).
+    pub(super) fn blob_map(blobs: &[(f64, f64, f32)]) -> Vec<f32> {
+        let mut m = vec![0.0f32; 80 * 60];
+        for &(cu, cv, a) in blobs {
+            for (x, g) in m.iter_mut().zip(gaussian_map(80, 60, cu, cv, 1.0)) {
+                *x = x.max(a * g);
+            }
+        }
+        m
+    }
+
+    /// Image pixel of cell centre (u, v) at stride 8.
+    pub(super) fn cell_px(u: f64, v: f64) -> Px {
+        Px::new(u * 8.0 + 3.5, v * 8.0 + 3.5)
+    }
+
+    /// Pixel distance between two keypoints.
+    pub(super) fn dist(a: Keypoint, b: Keypoint) -> f64 {
+        (a.point.x - b.point.x).hypot(a.point.y - b.point.y)
+    }
+
     #[test]
     fn soft_argmax_recovers_subpixel_centre_and_ignores_a_far_mode() {
         let (w, h) = (640, 480);

@@ -89,48 +89,21 @@ pub(super) fn argmax(h: &[f32], keep: impl Fn(usize) -> bool) -> Option<usize> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::gaussian_map;
+    use super::super::tests::{GRID, blob_map, cell_px, dist};
     use super::super::{Tensor, decode, decode_channel};
     use super::*;
     use crate::perception::config::Px;
 
-    /// Endpoint fixtures on the shipped geometry: 80×60 cells of stride 8, σ = 1 cell;
-    /// blob centres in cells, weight = peak value.
-    fn endpoint_map(blobs: &[(f64, f64, f32)]) -> Vec<f32> {
-        let mut m = vec![0.0f32; 80 * 60];
-        for &(cu, cv, a) in blobs {
-            for (x, g) in m.iter_mut().zip(gaussian_map(80, 60, cu, cv, 1.0)) {
-                *x = x.max(a * g);
-            }
-        }
-        m
-    }
-
-    const GRID: Grid = Grid {
-        w: 80,
-        rows: 60,
-        s: 8,
-    };
-
     fn endpoints(l: &[(f64, f64, f32)], r: &[(f64, f64, f32)]) -> (Keypoint, Keypoint) {
-        decode_endpoints(&endpoint_map(l), &endpoint_map(r), GRID, 12.0)
-    }
-
-    /// Image pixel of cell centre (u, v) at stride 8.
-    fn cell_px(u: f64, v: f64) -> Px {
-        Px::new(u * 8.0 + 3.5, v * 8.0 + 3.5)
+        decode_endpoints(&blob_map(l), &blob_map(r), GRID, 12.0)
     }
 
     fn near(p: Px, q: Px) -> bool {
         (p.x - q.x).hypot(p.y - q.y) < 1e-6
     }
 
-    fn dist(a: Keypoint, b: Keypoint) -> f64 {
-        (a.point.x - b.point.x).hypot(a.point.y - b.point.y)
-    }
-
     fn stack(maps: [&[(f64, f64, f32)]; 4]) -> Tensor {
-        let data = maps.iter().flat_map(|b| endpoint_map(b)).collect();
+        let data = maps.iter().flat_map(|b| blob_map(b)).collect();
         Tensor::new(vec![1, 4, 60, 80], data).unwrap()
     }
 
@@ -142,8 +115,8 @@ mod tests {
         let l = [(50.0, 20.0, 0.92), (33.0, 38.0, 0.85)];
         let r = [(50.0, 20.0, 0.94), (33.0, 38.0, 0.88)];
         let (pl, pr) = (
-            decode_channel(&endpoint_map(&l), 80, 60, 8, 12.0),
-            decode_channel(&endpoint_map(&r), 80, 60, 8, 12.0),
+            decode_channel(&blob_map(&l), 80, 60, 8, 12.0),
+            decode_channel(&blob_map(&r), 80, 60, 8, 12.0),
         );
         assert!(near(pl.point, pr.point), "the fixture shows the bug");
         let (kl, kr) = endpoints(&l, &r);

@@ -70,45 +70,18 @@ pub(super) fn decode_pull_hold(
 
 #[cfg(test)]
 mod tests {
-    use super::super::tests::gaussian_map;
+    use super::super::tests::{GRID, blob_map, cell_px, dist};
     use super::super::{Tensor, decode, decode_channel};
     use super::*;
     use crate::perception::config::Px;
 
-    /// Fixtures on the shipped geometry: 80×60 cells of stride 8, σ = 1 cell; blob
-    /// centres in cells, weight = peak value.
-    fn map(blobs: &[(f64, f64, f32)]) -> Vec<f32> {
-        let mut m = vec![0.0f32; 80 * 60];
-        for &(cu, cv, a) in blobs {
-            for (x, g) in m.iter_mut().zip(gaussian_map(80, 60, cu, cv, 1.0)) {
-                *x = x.max(a * g);
-            }
-        }
-        m
-    }
-
-    const GRID: Grid = Grid {
-        w: 80,
-        rows: 60,
-        s: 8,
-    };
-
     fn pull_hold(p: &[(f64, f64, f32)], h: &[(f64, f64, f32)]) -> (Keypoint, Keypoint) {
-        decode_pull_hold(&map(p), &map(h), GRID, 12.0)
-    }
-
-    /// Image pixel of cell centre (u, v) at stride 8.
-    fn cell_px(u: f64, v: f64) -> Px {
-        Px::new(u * 8.0 + 3.5, v * 8.0 + 3.5)
+        decode_pull_hold(&blob_map(p), &blob_map(h), GRID, 12.0)
     }
 
     /// Within 0.1 px (a far blob's tail moves a soft-argmax by hundredths of a pixel).
     fn near(p: Px, q: Px) -> bool {
         (p.x - q.x).hypot(p.y - q.y) < 0.1
-    }
-
-    fn dist(a: Keypoint, b: Keypoint) -> f64 {
-        (a.point.x - b.point.x).hypot(a.point.y - b.point.y)
     }
 
     #[test]
@@ -119,8 +92,8 @@ mod tests {
         let p = [(36.0, 33.0, 0.9), (40.0, 29.0, 0.5)];
         let h = [(36.0, 33.0, 0.85), (40.0, 29.0, 0.6)];
         let (pp, ph) = (
-            decode_channel(&map(&p), 80, 60, 8, 12.0),
-            decode_channel(&map(&h), 80, 60, 8, 12.0),
+            decode_channel(&blob_map(&p), 80, 60, 8, 12.0),
+            decode_channel(&blob_map(&h), 80, 60, 8, 12.0),
         );
         assert!(near(pp.point, ph.point), "the fixture shows the bug");
         // Spaced pairs: (pull, hold) 0.9 + 0.6 beats (hold, pull) 0.5 + 0.85.
@@ -131,10 +104,13 @@ mod tests {
         let d = dist(kp, kh);
         assert!((PULL_HOLD_PX.0..=PULL_HOLD_PX.1).contains(&d), "{d}");
         // `decode` uses it for channels 2 and 3.
-        let ends = [map(&[(10.0, 10.0, 1.0)]), map(&[(60.0, 50.0, 1.0)])];
+        let ends = [
+            blob_map(&[(10.0, 10.0, 1.0)]),
+            blob_map(&[(60.0, 50.0, 1.0)]),
+        ];
         let data = ends
             .iter()
-            .chain([map(&p), map(&h)].iter())
+            .chain([blob_map(&p), blob_map(&h)].iter())
             .flat_map(|m| m.iter().copied())
             .collect();
         let k = decode(&Tensor::new(vec![1, 4, 60, 80], data).unwrap(), 12.0);
