@@ -116,23 +116,26 @@ pub fn pool_nchw(src: &[f32], shape: [usize; 4], k: usize, out: &mut [f32]) {
     }
 }
 
+/// A 640×480 test frame whose every pixel differs from its neighbours in every channel
+/// (the frame and LOKI crop tests share it).
+#[cfg(test)]
+pub(crate) fn pattern_frame() -> RgbImage {
+    RgbImage::from_fn(640, 480, |x, y| {
+        image::Rgb([
+            (x * 7 % 256) as u8,
+            ((x + 3 * y) % 256) as u8,
+            (y * 5 % 256) as u8,
+        ])
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn frame() -> RgbImage {
-        RgbImage::from_fn(640, 480, |x, y| {
-            image::Rgb([
-                (x * 7 % 256) as u8,
-                ((x + 3 * y) % 256) as u8,
-                (y * 5 % 256) as u8,
-            ])
-        })
-    }
-
     #[test]
     fn nchw_is_u8_over_255_plane_by_plane() {
-        let f = frame();
+        let f = pattern_frame();
         let t = image_to_nchw(&f);
         assert_eq!(t.shape, vec![1, 3, 480, 640]);
         let p = f.get_pixel(17, 300).0;
@@ -146,7 +149,7 @@ mod tests {
 
     #[test]
     fn pooling_from_bytes_is_bit_identical_to_pooling_the_float_image() {
-        let f = frame();
+        let f = pattern_frame();
         let full = image_to_nchw(&f);
         for k in [1, 2, 4] {
             let direct = image_to_nchw_pooled(&f, k);

@@ -386,20 +386,9 @@ mod tests {
         ((top * (1.0 - fy) + bottom * fy) / 255.0) as f32
     }
 
-    /// A 640×480 frame whose every pixel differs from its neighbours in every channel.
-    fn pattern() -> RgbImage {
-        RgbImage::from_fn(640, 480, |x, y| {
-            image::Rgb([
-                (x * 7 % 256) as u8,
-                ((x + 3 * y) % 256) as u8,
-                (y * 5 % 256) as u8,
-            ])
-        })
-    }
-
     #[test]
     fn crop_is_bit_identical_to_the_reference_sampler_inside_and_past_the_border() {
-        let img = pattern();
+        let img = crate::perception::frame::pattern_frame();
         let mut out = vec![0.0; 3 * INPUT * INPUT];
         // Clamped centres, a fractional one, and raw centres whose window leaves the frame.
         for c in [
@@ -430,7 +419,7 @@ mod tests {
 
     #[test]
     fn pooled_crop_is_the_pooled_full_crop_bit_for_bit() {
-        let img = pattern();
+        let img = crate::perception::frame::pattern_frame();
         let mut full = vec![0.0; 3 * INPUT * INPUT];
         for c in [
             Px::new(250.37, 120.81),
