@@ -69,6 +69,11 @@ class HulkNet2(nn.Module):
 
     def __init__(self, c0=16, c1=16, c2=64, c3=96, stem=False, bn=True):
         super().__init__()
+        # Training-only heads (`--aux`): cable, traced stretch, crossings at 80x60 from
+        # the decoder, and the same three at 20x15 from the bottleneck. The export runs
+        # `forward`, which does not use them, so the shipped graph is unchanged.
+        self.aux_head = nn.Conv2d(c1, AUX, 1)
+        self.aux_deep = nn.Conv2d(c3, AUX, 1)
         self.stem = block(3, c0, 2, bn=bn) if stem else nn.Identity()
         cin = c0 if stem else 3
         self.e1 = nn.Sequential(block(cin, c1, 2, bn=bn), block(c1, c1, bn=bn))  # 60x80
@@ -81,13 +86,21 @@ class HulkNet2(nn.Module):
                                 block(c1, c1, bn=bn))
         self.head = nn.Conv2d(c1, 4, 1)
 
-    def forward(self, x):
+    def features(self, x):
         e1 = self.e1(self.stem(x))
         e2 = self.e2(e1)
         e3 = self.e3(e2)
         d2 = self.d2(torch.cat([F.interpolate(e3, scale_factor=2.0, mode="nearest"), e2], 1))
         d1 = self.d1(torch.cat([F.interpolate(d2, scale_factor=2.0, mode="nearest"), e1], 1))
-        return self.head(d1)  # logits, 60x80
+        return d1, e3
+
+    def forward(self, x):
+        return self.head(self.features(x)[0])  # logits, 60x80
+
+    def forward_aux(self, x):
+        """(heatmap logits 60x80, aux logits 60x80, aux logits 15x20)."""
+        d1, e3 = self.features(x)
+        return self.head(d1), self.aux_head(d1), self.aux_deep(e3)
 
 
 # name -> (net, input pooling k); the pooling is the exported graph's AveragePool(k).
@@ -111,7 +124,8 @@ def load_onnx_weights(net, path):
     g = onnx.load(path).graph
     init = {i.name: numpy_helper.to_array(i) for i in g.initializer}
     convs = [n for n in g.node if n.op_type == "Conv"]
-    mods = [m for m in net.modules() if isinstance(m, nn.Conv2d)]
+    mods = [m for name, m in net.named_modules()
+            if isinstance(m, nn.Conv2d) and not name.startswith("aux")]
     if len(convs) != len(mods):
         raise SystemExit(f"{path}: {len(convs)} Conv nodes, the net has {len(mods)}")
     with torch.no_grad():
@@ -145,6 +159,49 @@ def targets(pts):
     dx = u[None, None, None, :] - pts[:, :, 0, None, None]
     dy = v[None, None, :, None] - pts[:, :, 1, None, None]
     return torch.exp(-(dx * dx + dy * dy) / (2 * SIGMA * SIGMA))
+
+
+AUX = 3  # auxiliary target channels: cable, traced stretch, crossings
+AUX_LINE_SIGMA = 6.0  # px: a cell whose centre is on the centre line scores 1
+
+
+def seg_dist(cells, a, b):
+    """cells M x 2, segments B x S x 2 (from a to b) -> B x M x S distances (px)."""
+    ab = b - a
+    ap = cells[None, :, None, :] - a[:, None, :, :]
+    t = ((ap * ab[:, None]).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-9)[:, None]).clamp(0, 1)
+    q = a[:, None] + ab[:, None] * t[..., None]
+    return (cells[None, :, None, :] - q).norm(dim=-1)
+
+
+def aux_targets(poly, nodes, cross, right_first, pull, has_o, stride):
+    """The auxiliary targets on a grid of `stride` px (B x AUX x H/stride x W/stride):
+    the cable's centre line, the stretch BRUCE traces (Sec. IV-A: from the right
+    endpoint to the pull point, past the first vertex it passes under), and the crossings
+    (Gaussians, sigma 8 px). They teach the net the structure pull and hold depend on;
+    the stretch is zero where there is no Node Deletion (masked in the loss)."""
+    b, n, _ = poly.shape
+    w, h = common.FRAME_W // stride, common.FRAME_H // stride
+    u = (torch.arange(w, dtype=torch.float32) + 0.5) * stride - 0.5
+    v = (torch.arange(h, dtype=torch.float32) + 0.5) * stride - 0.5
+    cells = torch.stack(torch.meshgrid(v, u, indexing="ij")[::-1], -1).reshape(-1, 2)
+    # NaN-padded past each line's `nodes`: those segments are at infinity.
+    d = torch.nan_to_num(seg_dist(cells, poly[:, :-1], poly[:, 1:]), nan=torch.inf)
+    # On a coarse grid the line and the Gaussians widen to half a cell, or they would fall
+    # between cell centres.
+    sl, sc = max(AUX_LINE_SIGMA, stride / 2), max(SIGMA, stride / 2)
+    line = lambda dd: torch.exp(-dd * dd / (2 * sl * sl))
+    cable = line(d.min(-1).values)
+    pull_node = torch.nan_to_num((poly - pull[:, None]).norm(dim=-1), nan=torch.inf).argmin(1)
+    right_node = torch.where(right_first, 0, nodes - 1)
+    lo, hi = torch.minimum(pull_node, right_node), torch.maximum(pull_node, right_node)
+    j = torch.arange(n - 1)[None]
+    on = (j >= lo[:, None]) & (j < hi[:, None]) & has_o[:, None]
+    trace = line(torch.where(on[:, None], d, torch.inf).min(-1).values)
+    dc = (cells[None, :, None] - cross[:, None]).norm(dim=-1)  # B x M x K (NaN padded)
+    dc = torch.nan_to_num(dc, nan=torch.inf).min(-1).values
+    crossings = torch.exp(-dc * dc / (2 * sc * sc))
+    return torch.stack([cable, trace, crossings], 1).reshape(b, AUX, h, w)
 
 
 def soft_argmax(m, py, px, window):
@@ -286,6 +343,8 @@ def load(data):
 
 
 def augment(x, pts, gen):
+    """Photometric + affine augmentation of a batch: (images, points, the frame-px affine
+    maps applied, for `warp_maps`)."""
     b = x.shape[0]
     a, _ = common.affine_matrices(b, gen, 20.0, (0.9, 1.1), 40.0, common.FRAME_W, common.FRAME_H)
     new = common.apply_affine(a, pts)
@@ -303,7 +362,16 @@ def augment(x, pts, gen):
     full = torch.cat([a, torch.tensor([0.0, 0, 1.0]).expand(b, 1, 3)], 1)
     ap = (torch.linalg.inv(s) @ full @ s)[:, :2, :]
     x = common.warp(x, ap)
-    return common.photometric(x, gen), new
+    return common.photometric(x, gen), new, a
+
+
+def warp_maps(maps, a, stride):
+    """Warps target maps on a grid of `stride` frame px (cell q's centre is at frame px
+    stride q + (stride - 1) / 2) by the frame-px affine maps `a`; zeros outside."""
+    c = (stride - 1) / 2.0
+    s = torch.tensor([[stride, 0, c], [0, stride, c], [0, 0, 1.0]])
+    full = torch.cat([a, torch.tensor([0.0, 0, 1.0]).expand(len(a), 1, 3)], 1)
+    return common.warp(maps, (torch.linalg.inv(s) @ full @ s)[:, :2, :], padding="zeros")
 
 
 def evaluate(net, x, pts, has_oracle, rows=None):
@@ -366,8 +434,10 @@ def load_cache(spec):
         raise SystemExit(f"{path}: {len(z['ids'])} rows, --cache asks for {k}")
     if z["x"].shape[2:] != (PH, PW):
         raise SystemExit(f"{path}: images {z['x'].shape[2:]}, the arch takes {(PH, PW)}")
+    aux = tuple(torch.from_numpy(z[f][:k]) for f in ("poly", "nodes", "cross", "right_first")) \
+        if "poly" in z else None
     return (torch.from_numpy(z["x"][:k]), torch.from_numpy(z["pts"][:k]),
-            torch.from_numpy(z["has_oracle"][:k]))
+            torch.from_numpy(z["has_oracle"][:k]), aux)
 
 
 def main():
@@ -387,6 +457,9 @@ def main():
     ap.add_argument("--ckpt", help="save the weights here after every epoch")
     ap.add_argument("--lr", type=float, default=2e-3, help="one-cycle peak learning rate")
     ap.add_argument("--eval-every", type=int, default=0, help="held-out figures every N epochs")
+    ap.add_argument("--aux", type=float, default=0.0,
+                    help="weight of the auxiliary targets (cable, traced stretch, crossings;"
+                    " training only, needs --cache files with them)")
     args = ap.parse_args()
     if not args.data and not args.cache:
         raise SystemExit("give --data and/or --cache")
@@ -394,12 +467,23 @@ def main():
     make_net, pool = ARCHS[args.arch]
     set_pool(pool)
     t = common.Timer()
-    parts = [load(d)[1:] for d in args.data] + [load_cache(c) for c in args.cache]
+    parts = [load(d)[1:] + (None,) for d in args.data] + [load_cache(c) for c in args.cache]
     # Pooled images as uint8 (a float copy of thousands of scenes would not fit in RAM).
     x = torch.cat([p[0] if p[0].dtype == torch.uint8 else
                    (p[0].float() * 255).round().to(torch.uint8) for p in parts])
     pts = torch.cat([p[1] for p in parts])
     has_o = torch.cat([p[2] for p in parts])
+    if args.aux > 0:
+        if any(p[3] is None for p in parts) or not hasattr(make_net(True), "forward_aux"):
+            raise SystemExit("--aux needs an arch with aux heads and --cache files with poly")
+        poly, nodes, cross, right_first = (torch.cat([p[3][i] for p in parts]) for i in range(4))
+        # The targets of the unaugmented scenes, once (uint8); each batch warps them with
+        # its images' affine maps.
+        aux80, aux20 = ((torch.cat([
+            (aux_targets(poly[i:i + 32], nodes[i:i + 32], cross[i:i + 32],
+                         right_first[i:i + 32], pts[i:i + 32, 2], has_o[i:i + 32], st) * 255)
+            .round().to(torch.uint8) for i in range(0, len(x), 32)])) for st in (STRIDE, 32))
+        print(f"aux targets {tuple(aux80.shape)} + {tuple(aux20.shape)} in {t}", flush=True)
     print(f"loaded {len(x)} scenes ({int(has_o.sum())} with an oracle move) in {t}", flush=True)
     net = make_net(args.init is None)
     if args.init:
@@ -418,14 +502,24 @@ def main():
         tot = 0.0
         for i in range(0, len(x), args.batch):
             idx = perm[i:i + args.batch]
-            xb, pb = augment(x[idx].float() / 255.0, pts[idx], gen)
+            xb, pb, a = augment(x[idx].float() / 255.0, pts[idx], gen)
             tg = targets(pb)
             mask = torch.ones(len(idx), 4, 1, 1)
             mask[~has_o[idx], 2:] = 0.0
-            logits = net(xb)
+            if args.aux > 0:
+                logits, a80, a20 = net.forward_aux(xb)
+            else:
+                logits = net(xb)
             # Positive cells are rare: weight them up so the peak is learned.
             w = mask * (1.0 + 20.0 * tg)
             loss = (F.binary_cross_entropy_with_logits(logits, tg, reduction="none") * w).mean()
+            if args.aux > 0:
+                am = torch.ones(len(idx), AUX, 1, 1)
+                am[~has_o[idx], 1] = 0.0
+                for pred_a, maps, stride in ((a80, aux80, STRIDE), (a20, aux20, 32)):
+                    ta = warp_maps(maps[idx].float() / 255.0, a, stride)
+                    la = F.binary_cross_entropy_with_logits(pred_a, ta, reduction="none")
+                    loss = loss + args.aux * (la * am * (1.0 + 5.0 * ta)).mean()
             opt.zero_grad()
             loss.backward()
             opt.step()

@@ -37,8 +37,14 @@ import torch.nn.functional as F
 import common
 import spiderman_eval
 
-POOL = 4
+POOL = 4  # input pooling inside the graph (--pool)
 W, H = common.FRAME_W // POOL, common.FRAME_H // POOL
+
+
+def set_pool(k):
+    """Sets the input pooling the cache, augmentation and export use."""
+    global POOL, W, H
+    POOL, W, H = k, common.FRAME_W // k, common.FRAME_H // k
 D = 16
 TIE = spiderman_eval.TIE
 
@@ -48,6 +54,9 @@ ARCHS = {
     "s": [(16, 2), (32, 2), (32, 1), (64, 2), (64, 1), (128, 2), (128, 1)],
     "m": [(16, 2), (32, 1), (32, 2), (64, 1), (64, 2), (128, 2), (128, 1)],
     "m2": [(16, 2), (32, 1), (32, 2), (64, 1), (64, 2), (64, 1), (128, 2), (128, 1), (128, 1)],
+    # For --pool 2 (320x240: the over/under gaps, 1-2 frame px, survive a 2x2 mean and
+    # not a 4x4 one): a stride-2 conv to 160x120, then m's layers at m's resolutions.
+    "m_p2": [(16, 2), (16, 2), (32, 1), (32, 2), (64, 1), (64, 2), (128, 2), (128, 1)],
 }
 
 
@@ -103,7 +112,8 @@ def cached_frames(data, rows, cache):
     path = None
     if cache:
         os.makedirs(cache, exist_ok=True)
-        path = os.path.join(cache, os.path.basename(os.path.normpath(data)) + ".npz")
+        name = os.path.basename(os.path.normpath(data)) + ("" if POOL == 4 else f"_p{POOL}")
+        path = os.path.join(cache, name + ".npz")
     old = np.load(path)["x"] if path and os.path.exists(path) else np.zeros((0, 3, H, W))
     xs = np.zeros((len(rows), 3, H, W), dtype=np.uint8)
     n0 = min(len(old), len(rows))
@@ -134,7 +144,7 @@ def augment(x, gen):
     x = x.float() / 255.0
     flip = torch.rand(x.shape[0], generator=gen) < 0.5
     x = torch.where(flip[:, None, None, None], x.flip(3), x)
-    a, _ = common.affine_matrices(x.shape[0], gen, 180.0, (0.9, 1.1), 20.0, W, H)
+    a, _ = common.affine_matrices(x.shape[0], gen, 180.0, (0.9, 1.1), 80.0 / POOL, W, H)
     return common.photometric(common.warp(x, a), gen)
 
 
@@ -157,6 +167,8 @@ def main():
     ap.add_argument("--val-ref", help="I_ref rendered in the look of each --val scene")
     ap.add_argument("--cache", help="directory of pooled uint8 frame caches")
     ap.add_argument("--arch", default="s", choices=sorted(ARCHS))
+    ap.add_argument("--pool", type=int, default=4, choices=(2, 4),
+                    help="the graph's input AveragePool (4: 160x120, 2: 320x240)")
     ap.add_argument("--aux", type=float, default=0.5, help="weight of the density regression")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out-embed", required=True)
@@ -170,6 +182,7 @@ def main():
                     help="stop after the epoch that passes this (the schedule is not cut)")
     args = ap.parse_args()
     common.setup(args.seed, args.threads)
+    set_pool(args.pool)
     t = common.Timer()
     sets = [load(d, args.cache, args.limit) for d in args.data]
     x = torch.cat([s[1] for s in sets])
@@ -223,14 +236,14 @@ def main():
                args.out_embed + ".pt")
     res = {"train": spiderman_eval.evaluate(net, cmp, *sets[0], data=args.data[0])}
     if val is not None:
-        ref = spiderman_eval.load_refs(args.val_ref, len(val[0])) if args.val_ref else None
+        ref = spiderman_eval.load_refs(args.val_ref, len(val[0]), POOL) if args.val_ref else None
         res["heldout"] = spiderman_eval.evaluate(net, cmp, *val, data=args.val, refs=ref)
     eb = common.export(ExportedEmbed(net), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),
                        args.out_embed, ["image"], ["embedding"])
     cb = common.export(cmp, torch.zeros(1, 2 * D), args.out_compare, ["pair_embedding"],
                        ["logits"])
     res.update({"bytes_embed": eb, "bytes_compare": cb, "seed": args.seed, "arch": args.arch,
-                "params": n_params, "epochs_run": epoch + 1, "train_time": str(t),
+                "params": n_params, "pool": POOL, "epochs_run": epoch + 1, "train_time": str(t),
                 "data": sizes, "init": args.init, "aux": args.aux, "batch": args.batch, "lr": args.lr, "D": D,
                 "log": log})
     print(json.dumps({k: v for k, v in res.items() if k != "log"}, indent=1))

@@ -115,10 +115,10 @@ def evaluate(net, cmp, rows, x, dens=None, data=None, refs=None):
     return res
 
 
-def load_refs(refdir, n):
+def load_refs(refdir, n, pool=4):
     import torch
 
-    xs = np.stack([np.round(common.pool_u8(common.load_png(f"{refdir}/{i:06d}.png"), 4) * 255.0)
+    xs = np.stack([np.round(common.pool_u8(common.load_png(f"{refdir}/{i:06d}.png"), pool) * 255.0)
                    for i in range(n)]).astype(np.uint8)
     return torch.from_numpy(xs)
 
