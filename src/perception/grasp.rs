@@ -19,6 +19,25 @@ pub fn node_deletion_angles(pull: Px, hold: Px) -> (f64, f64) {
     (pull_deg, wrap_180(pull_deg + 90.0))
 }
 
+/// LOKI refines p̂_pull and p̂_hold one window at a time, so both can recentre onto one
+/// strand (seen 1 px apart at a tier-2 crossing) although HULK's pair was spaced
+/// ([`super::hulk::PULL_HOLD_PX`]): the jaws would then close on one spot (failure A).
+/// When the refined points are under `min_px` apart, the one LOKI moved further goes back
+/// to HULK's point; if they are still too close, both do. Returns the positions to grasp.
+pub fn keep_pull_hold_apart(raw: [Px; 2], refined: [Px; 2], min_px: f64) -> [Px; 2] {
+    let apart = |p: [Px; 2]| (p[0] - p[1]).norm() >= min_px;
+    if apart(refined) {
+        return refined;
+    }
+    let moved = |i: usize| (refined[i] - raw[i]).norm();
+    let one_back = if moved(0) >= moved(1) {
+        [raw[0], refined[1]]
+    } else {
+        [refined[0], raw[1]]
+    };
+    if apart(one_back) { one_back } else { raw }
+}
+
 /// Reidemeister: the angle between (1, 0) and the vector orthogonal to the first
 /// principal component of the cable pixels of `mask` (255 = cable) in the square of
 /// half-size `radius` around `p`. `None` when fewer than 2 cable pixels are there.
@@ -73,6 +92,30 @@ mod tests {
         assert!(p.abs() < 1e-9 && (h - 90.0).abs() < 1e-9);
         let (p, h) = node_deletion_angles(Px::new(100.0, 90.0), Px::new(100.0, 100.0));
         assert!((p - 90.0).abs() < 1e-9 && h.abs() < 1e-9);
+    }
+
+    #[test]
+    fn refined_pull_and_hold_are_kept_apart() {
+        let raw = [Px::new(100.0, 100.0), Px::new(130.0, 100.0)];
+        // Spaced refinements are kept as LOKI gave them.
+        let spaced = [Px::new(104.0, 102.0), Px::new(127.0, 99.0)];
+        assert_eq!(keep_pull_hold_apart(raw, spaced, 20.0), spaced);
+        // Hold jumped onto pull's strand (1 px apart): hold, the one that moved further,
+        // goes back to HULK's point; pull keeps its refinement.
+        let merged = [Px::new(108.0, 100.0), Px::new(109.0, 100.0)];
+        assert_eq!(
+            keep_pull_hold_apart(raw, merged, 20.0),
+            [Px::new(108.0, 100.0), raw[1]]
+        );
+        // Pull moved further: pull goes back.
+        let merged = [Px::new(121.0, 100.0), Px::new(122.0, 100.0)];
+        assert_eq!(
+            keep_pull_hold_apart(raw, merged, 20.0),
+            [raw[0], Px::new(122.0, 100.0)]
+        );
+        // Both met in the middle and one revert is not enough: both go back.
+        let middle = [Px::new(114.0, 100.0), Px::new(115.0, 100.0)];
+        assert_eq!(keep_pull_hold_apart(raw, middle, 20.0), raw);
     }
 
     #[test]

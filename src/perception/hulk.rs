@@ -19,6 +19,7 @@ use super::inference::{Dim, Inference, InferenceError, InputSpec, Tensor, check_
 mod endpoints;
 mod pull_hold;
 use endpoints::decode_endpoints;
+pub use pull_hold::PULL_HOLD_PX;
 use pull_hold::decode_pull_hold;
 
 /// The four HULK keypoints, each with its confidence.

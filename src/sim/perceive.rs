@@ -238,7 +238,22 @@ impl Eyes {
             Needs::PullHold => {
                 let [_, _, pull, hold] = self.keypoints(frame, truth)?;
                 let mut g = self.refine(frame, truth, &[pull, hold], loki)?;
-                if !loki {
+                if loki {
+                    let [p, h] = grasp::keep_pull_hold_apart(
+                        [pull, hold],
+                        [g[0].point, g[1].point],
+                        crate::perception::hulk::PULL_HOLD_PX.0,
+                    );
+                    if [p, h] != [g[0].point, g[1].point] {
+                        tracing::info!(
+                            refined_pull = ?[g[0].point.x, g[0].point.y],
+                            refined_hold = ?[g[1].point.x, g[1].point.y],
+                            "LOKI put pull and hold on one spot; HULK's point kept"
+                        );
+                    }
+                    g[0].point = p;
+                    g[1].point = h;
+                } else {
                     // Sec. IV-B: θ_pull = atan2(p_pull − p_hold), θ_hold = θ_pull + 90°.
                     let (tp, th) = grasp::node_deletion_angles(pull, hold);
                     g[0].theta_deg = tp;

@@ -8,7 +8,7 @@ use super::{Grid, Keypoint, soft_argmax_at};
 /// Deletion (Sec. IV-A) are never on one spot and never across the frame. Measured on
 /// the training labels (`labels.jsonl` of the seed-3 and seed-5 sets, 490 in-view
 /// states with a move): 23.6–103.2 px, median 37 px; the range keeps a margin each side.
-pub(super) const PULL_HOLD_PX: (f64, f64) = (20.0, 110.0);
+pub const PULL_HOLD_PX: (f64, f64) = (20.0, 110.0);
 
 /// p̂_pull and p̂_hold from the pull and hold maps (Sec. IV-B: "the means of the four
 /// heatmap outputs"), chosen together: BRUCE's pull and hold are the two points of one
