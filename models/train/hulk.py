@@ -474,8 +474,8 @@ def main():
     pts = torch.cat([p[1] for p in parts])
     has_o = torch.cat([p[2] for p in parts])
     if args.aux > 0:
-        if any(p[3] is None for p in parts) or not hasattr(make_net(True), "forward_aux"):
-            raise SystemExit("--aux needs an arch with aux heads and --cache files with poly")
+        if args.arch == "small" or any(p[3] is None for p in parts):
+            raise SystemExit("--aux needs a u3 arch and --cache files with the aux labels")
         poly, nodes, cross, right_first = (torch.cat([p[3][i] for p in parts]) for i in range(4))
         # The targets of the unaugmented scenes, once (uint8); each batch warps them with
         # its images' affine maps.
