@@ -20,7 +20,9 @@ use crate::motion::trajectory::{Setpoint, Trajectory};
 use crate::operator::StopFlag;
 
 pub use super::transport::Motion;
-use super::transport::{Transport, arm_server, assemble, host_port, streamer};
+use super::transport::{
+    Following, Transport, arm_server, assemble, host_port, stop_both, streamer,
+};
 
 /// Why the lockstep rig could not go on.
 #[derive(Debug, thiserror::Error)]
@@ -175,28 +177,15 @@ impl<L: Link> Lockstep<L> {
         stop: &StopFlag,
         mut stop_if: impl FnMut(&Self) -> bool,
     ) -> Result<Motion, LockstepError> {
-        let mut pending = [false; 2];
-        let mut longest = 0.0f64;
-        for (id, t) in ArmId::ALL.into_iter().zip(plan) {
-            if let Some(t) = t {
-                longest = longest.max(t.duration());
-                pending[id.index()] = true;
-                self.send(Request::Follow(id, t))?;
-            }
-        }
-        // Generous: the safety clamps may slow a trajectory down, never by this much.
-        let limit = Duration::from_secs_f64(2.0 * longest + 5.0);
+        let mut following = Following::start(plan, |r| self.send(r))?;
         let start = self.now();
-        while pending.iter().any(|&p| p) {
-            if self.now() - start > limit {
-                return Err(LockstepError::Timeout(limit));
+        while following.any_pending() {
+            if self.now() - start > following.limit {
+                return Err(LockstepError::Timeout(following.limit));
             }
             for e in self.tick()? {
-                match e {
-                    Event::TrajectoryDone(id) => pending[id.index()] = false,
-                    Event::Faulted(f) => return Ok(Motion::Faulted(f)),
-                    Event::Refused(r) => return Err(LockstepError::Refused(format!("{r:?}"))),
-                    _ => {}
+                if let Some(m) = following.on_event(e)? {
+                    return Ok(m);
                 }
             }
             let outcome = match stop.raised() {
@@ -204,9 +193,7 @@ impl<L: Link> Lockstep<L> {
                 None => stop_if(self).then_some(Motion::Stopped),
             };
             if let Some(m) = outcome {
-                for id in ArmId::ALL {
-                    self.send(Request::Stop(id))?;
-                }
+                stop_both(|r| self.send(r))?;
                 self.tick()?;
                 return Ok(m);
             }

@@ -20,7 +20,9 @@ use untangle_hil::robot::server::ServerCounters;
 use untangle_hil::world::{Arm as WorldArm, World};
 
 use super::lockstep::LockstepError;
-use super::transport::{Motion, Transport, arm_server, assemble, host_port, streamer};
+use super::transport::{
+    Following, Motion, Transport, arm_server, assemble, host_port, stop_both, streamer,
+};
 use crate::clock::{Clock, MonotonicClock};
 use crate::dvrk::runner::{self, LoopStats, RunningServo};
 use crate::dvrk::servo::{ArmId, Event, Fault, Request, Servo, ServoConfig, ServoHandle, Status};
@@ -267,28 +269,16 @@ impl<L: Link + 'static> Transport for RealTime<L> {
         stop: &StopFlag,
     ) -> Result<Motion, LockstepError> {
         self.collision.store(false, Ordering::SeqCst);
-        let mut pending = [false; 2];
-        let mut longest = 0.0f64;
-        for (id, t) in ArmId::ALL.into_iter().zip(plan) {
-            if let Some(t) = t {
-                longest = longest.max(t.duration());
-                pending[id.index()] = true;
-                self.send(Request::Follow(id, t))?;
-            }
-        }
-        let limit = Duration::from_secs_f64(2.0 * longest + 5.0);
+        let mut following = Following::start(plan, |r| self.send(r))?;
         let start = Instant::now();
-        while pending.iter().any(|&p| p) {
-            if start.elapsed() > limit {
-                return Err(LockstepError::Timeout(limit));
+        while following.any_pending() {
+            if start.elapsed() > following.limit {
+                return Err(LockstepError::Timeout(following.limit));
             }
-            match self.next_event(Duration::from_millis(1))? {
-                Some(Event::TrajectoryDone(id)) => pending[id.index()] = false,
-                Some(Event::Faulted(f)) => return Ok(Motion::Faulted(f)),
-                Some(Event::Refused(r)) => {
-                    return Err(LockstepError::Refused(format!("{r:?}")));
-                }
-                _ => {}
+            if let Some(e) = self.next_event(Duration::from_millis(1))?
+                && let Some(m) = following.on_event(e)?
+            {
+                return Ok(m);
             }
             let outcome = match stop.raised() {
                 Some(cause) => Some(Motion::Interrupted(cause)),
@@ -298,9 +288,7 @@ impl<L: Link + 'static> Transport for RealTime<L> {
                     .then_some(Motion::Stopped),
             };
             if let Some(m) = outcome {
-                for id in ArmId::ALL {
-                    self.send(Request::Stop(id))?;
-                }
+                stop_both(|r| self.send(r))?;
                 // One servo period for the Stop to take effect.
                 std::thread::sleep(Duration::from_secs_f64(2.0 / self.rate_hz));
                 return Ok(m);

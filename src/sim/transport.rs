@@ -15,7 +15,7 @@ use untangle_hil::robot::server::{ArmServer, ServerOptions};
 use untangle_hil::world::{Arm as WorldArm, World};
 
 use super::lockstep::LockstepError;
-use crate::dvrk::servo::{ArmId, Fault, Servo, ServoConfig, ServoHandle};
+use crate::dvrk::servo::{ArmId, Event, Fault, Request, Servo, ServoConfig, ServoHandle};
 use crate::dvrk::transport::{ArmPort, Link, PortOptions};
 use crate::motion::trajectory::{Setpoint, Trajectory};
 use crate::operator::{StopCause, StopFlag};
@@ -127,4 +127,61 @@ pub(super) fn assemble<L: Link, T: RobotTransport>(
             Mount::default_for(WorldArm::Right),
         ],
     })
+}
+
+/// Which arms of one follow still have a trajectory to finish.
+pub(super) struct Following {
+    pending: [bool; 2],
+    /// After this long the follow is a timeout. Generous: the safety clamps may slow a
+    /// trajectory down, never by this much.
+    pub limit: Duration,
+}
+
+impl Following {
+    /// Sends each arm's trajectory of `plan` through `send`.
+    pub fn start(
+        plan: [Option<Trajectory>; 2],
+        mut send: impl FnMut(Request) -> Result<(), LockstepError>,
+    ) -> Result<Self, LockstepError> {
+        let mut pending = [false; 2];
+        let mut longest = 0.0f64;
+        for (id, t) in ArmId::ALL.into_iter().zip(plan) {
+            if let Some(t) = t {
+                longest = longest.max(t.duration());
+                pending[id.index()] = true;
+                send(Request::Follow(id, t))?;
+            }
+        }
+        Ok(Self {
+            pending,
+            limit: Duration::from_secs_f64(2.0 * longest + 5.0),
+        })
+    }
+
+    /// Whether an arm is still moving.
+    pub fn any_pending(&self) -> bool {
+        self.pending.iter().any(|&p| p)
+    }
+
+    /// Reads one servo event: `Some` when it ends the follow (a fault), an error when the
+    /// servo refused the request.
+    pub fn on_event(&mut self, e: Event) -> Result<Option<Motion>, LockstepError> {
+        match e {
+            Event::TrajectoryDone(id) => self.pending[id.index()] = false,
+            Event::Faulted(f) => return Ok(Some(Motion::Faulted(f))),
+            Event::Refused(r) => return Err(LockstepError::Refused(format!("{r:?}"))),
+            _ => {}
+        }
+        Ok(None)
+    }
+}
+
+/// Asks both arms to hold where they are.
+pub(super) fn stop_both(
+    mut send: impl FnMut(Request) -> Result<(), LockstepError>,
+) -> Result<(), LockstepError> {
+    for id in ArmId::ALL {
+        send(Request::Stop(id))?;
+    }
+    Ok(())
 }

@@ -10,7 +10,7 @@
 //! tightness comes from the pull, as with a real cable.
 
 use super::Draw;
-use super::generate::{arclength, blend, core_of, resample};
+use super::generate::{TAIL_STEPS, arclength, core_of, resample, rest_on_table, with_tails};
 use super::two_knots::{shorten_run, two_knots_fit};
 use crate::cable::BoxWalls;
 use crate::camera::Camera;
@@ -54,36 +54,14 @@ pub(super) fn working_piece(
 ) -> Result<(Vec<Point3<f64>>, Vec<usize>), super::TemplateError> {
     let c = &params.cable;
     let (mut core, joints) = core_of(&draw.knots, &draw.handed, TEMPLATE_SCALE * c.radius)?;
-    let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    for p in &mut core {
-        p.z += c.radius - zmin;
-    }
-    let (first, last) = (core[0], *core.last().expect("non-empty core"));
-    let steps = 32;
-    let mut path = Vec::with_capacity(core.len() + 2 * steps);
-    for k in (1..=steps).rev() {
-        let f = k as f64 / steps as f64;
-        path.push(Point3::new(
-            first.x - LEAD * f,
-            first.y,
-            blend(first.z, c.radius, f),
-        ));
-    }
-    path.extend_from_slice(&core);
-    for k in 1..=steps {
-        let f = k as f64 / steps as f64;
-        path.push(Point3::new(
-            last.x + LEAD * f,
-            last.y,
-            blend(last.z, c.radius, f),
-        ));
-    }
+    rest_on_table(&mut core, c.radius);
+    let path = with_tails(&core, LEAD, c.radius);
     let l0 = c.length / (c.nodes - 1) as f64;
     let n = (arclength(&path) / l0).round() as usize + 1;
     let scale = arclength(&path) / ((n - 1) as f64 * l0);
     let joints = joints
         .iter()
-        .map(|j| ((arclength(&path[..=steps + j]) / scale / l0).round() as usize).min(n - 1))
+        .map(|j| ((arclength(&path[..=TAIL_STEPS + j]) / scale / l0).round() as usize).min(n - 1))
         .collect();
     Ok((resample(&path, n), joints))
 }

@@ -108,33 +108,9 @@ pub fn initial_curve(
     }
     let rt = scale * c.radius;
     let (mut core, _) = core_of(&draw.knots, &draw.handed, rt)?;
-    // Lift so the lowest point rests on the table.
-    let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
-    for p in &mut core {
-        p.z += c.radius - zmin;
-    }
+    rest_on_table(&mut core, c.radius);
     let tail = 0.5 * (c.length - arclength(&core));
-    let first = core[0];
-    let last = *core.last().expect("non-empty core");
-    let mut path = Vec::with_capacity(core.len() + 64);
-    let steps = 32;
-    for k in (1..=steps).rev() {
-        let f = k as f64 / steps as f64;
-        path.push(Point3::new(
-            first.x - tail * f,
-            first.y,
-            blend(first.z, c.radius, f),
-        ));
-    }
-    path.extend_from_slice(&core);
-    for k in 1..=steps {
-        let f = k as f64 / steps as f64;
-        path.push(Point3::new(
-            last.x + tail * f,
-            last.y,
-            blend(last.z, c.radius, f),
-        ));
-    }
+    let path = with_tails(&core, tail, c.radius);
     let mut nodes = resample(&path, c.nodes);
     // Pose: rotate about the core's centroid by yaw, centre near w_c.
     let centroid = core.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / core.len() as f64;
@@ -170,6 +146,42 @@ pub(super) fn core_of(
         }
     }
     Ok((out, joints))
+}
+
+/// Lifts `core` so that its lowest point rests on the table (one radius up).
+pub(super) fn rest_on_table(core: &mut [Point3<f64>], radius: f64) {
+    let zmin = core.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    for p in core {
+        p.z += radius - zmin;
+    }
+}
+
+/// Points in each straight tail that [`with_tails`] lays on either side of a core.
+pub(super) const TAIL_STEPS: usize = 32;
+
+/// `core` with a straight tail of length `tail` before it (along −x) and after it (+x),
+/// each easing down to the table over its first part ([`blend`]).
+pub(super) fn with_tails(core: &[Point3<f64>], tail: f64, radius: f64) -> Vec<Point3<f64>> {
+    let (first, last) = (core[0], *core.last().expect("non-empty core"));
+    let mut path = Vec::with_capacity(core.len() + 2 * TAIL_STEPS);
+    for k in (1..=TAIL_STEPS).rev() {
+        let f = k as f64 / TAIL_STEPS as f64;
+        path.push(Point3::new(
+            first.x - tail * f,
+            first.y,
+            blend(first.z, radius, f),
+        ));
+    }
+    path.extend_from_slice(core);
+    for k in 1..=TAIL_STEPS {
+        let f = k as f64 / TAIL_STEPS as f64;
+        path.push(Point3::new(
+            last.x + tail * f,
+            last.y,
+            blend(last.z, radius, f),
+        ));
+    }
+    path
 }
 
 /// From z_end at f = 0 to the table height at f = 1, smoothly over the tail's first part.
