@@ -1,0 +1,64 @@
+"""Held-out figures of exported HULKs, side by side on the same scenes:
+
+    python models/train/hulk_eval.py --models models/hulk.onnx /tmp/old/hulk.onnx \
+        --data /work/data/val900 /work/data/val902 [--arch u3p2]
+
+Each model's figures are `hulk.evaluate`'s (the runtime's decode; the card's columns),
+per dataset and on all of them. With two models it also counts, scene by scene, which
+one put pull and hold closer to the label: on a few dozen scenes a paired count says
+more than two medians.
+"""
+import argparse
+import json
+
+import numpy as np
+import torch
+
+import common
+import hulk
+
+
+def errors(pred, pts, has_oracle):
+    """Per-scene pull and hold errors (px) of the scenes with an oracle move."""
+    d = np.linalg.norm(pred - pts.numpy(), axis=2)
+    m = has_oracle.numpy()
+    return d[m, 2], d[m, 3]
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--models", nargs="+", required=True, help="exported HULKs (.onnx)")
+    ap.add_argument("--data", nargs="+", required=True, help="held-out dataset dirs")
+    ap.add_argument("--arch", choices=sorted(hulk.ARCHS), default="u3p2")
+    args = ap.parse_args()
+    common.setup(0, 2)
+    make_net, pool = hulk.ARCHS[args.arch]
+    hulk.set_pool(pool)
+    sets = [(d, hulk.load(d)) for d in args.data]
+    rows = [r for _, s in sets for r in s[0]]
+    x, pts, ho = (torch.cat([s[i] for _, s in sets]) for i in (1, 2, 3))
+    out, errs = {}, []
+    for path in args.models:
+        net = make_net(False)
+        hulk.load_onnx_weights(net, path)
+        net.eval()
+        res = {}
+        for d, (r, xs, p, h) in sets:
+            res[d] = hulk.evaluate(net, xs.float(), p, h, r)[0]
+        res["all"], pred = hulk.evaluate(net, x.float(), pts, ho, rows)
+        out[path] = res
+        errs.append(errors(pred, pts, ho))
+    if len(args.models) == 2:
+        (pa, ha), (pb, hb) = errs
+        out["paired"] = {
+            "scenes_with_oracle": int(len(pa)),
+            "pull_first_closer": int((pa < pb).sum()),
+            "pull_second_closer": int((pb < pa).sum()),
+            "hold_first_closer": int((ha < hb).sum()),
+            "hold_second_closer": int((hb < ha).sum()),
+        }
+    print(json.dumps(out, indent=1))
+
+
+if __name__ == "__main__":
+    main()
