@@ -49,13 +49,16 @@ pub struct PlannerConfig {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum PullArm {
-    /// The paper's (Sec. IV-B): the left arm pulls, the right arm holds, wherever p̂_pull
-    /// lies. When p̂_pull is right of p̂_hold the left arm reaches across the right
-    /// one, and the jaws can collide (failure A).
-    #[default]
+    /// The paper's words (Sec. IV-B): the left arm pulls, the right arm holds, wherever
+    /// p̂_pull lies. When p̂_pull is right of p̂_hold the left arm reaches across the
+    /// right one, and the jaws collide on the way in or out (failure A: 4 of 12 oracle
+    /// tier-2 trials).
     Left,
     /// The arm on p̂_pull's side pulls: the left arm when p̂_pull is left of p̂_hold,
-    /// else the right arm, so the arms never reach across each other. Not the paper's.
+    /// else the right arm, so the arms never reach across each other (a real dVRK's
+    /// shafts would meet too). The same action tuples as the paper's, the arms swapped
+    /// when needed. The default: oracle HL tiers 1–4 × 12, 18/48 → 27/48 successes.
+    #[default]
     Auto,
 }
 
@@ -66,7 +69,7 @@ impl Default for PlannerConfig {
             w_c: [320.0, 240.0],
             w_r: [520.0, 240.0],
             pull_px: 130.0,
-            pull_arm: PullArm::Left,
+            pull_arm: PullArm::Auto,
         }
     }
 }
@@ -177,7 +180,7 @@ impl PlannerConfig {
 
     /// Node Deletion (Sec. IV-B): the right arm holds p̂_hold, the left arm grasps p̂_pull
     /// and pulls by n, |n| = `pull_px`, pointing away from p̂_hold (the arms swap with
-    /// [`PullArm::Auto`] when p̂_pull is right of p̂_hold).
+    /// [`PullArm::Auto`], the default, when p̂_pull is right of p̂_hold).
     /// a_l = (p̂_pull, θ̂_pull, n_x, n_y, 0, 1), a_r = (p̂_hold, θ̂_hold, 0, 0, 0, 1).
     pub fn node_deletion(&self, pull: Grasp, hold: Grasp) -> Result<Bilateral, PlannerError> {
         finite("the pull point", &pull)?;
@@ -314,6 +317,7 @@ mod tests {
     fn node_deletion_holds_right_and_pulls_left_away_from_hold() {
         let p = PlannerConfig {
             pull_px: 100.0,
+            pull_arm: PullArm::Left,
             ..PlannerConfig::default()
         };
         // p_pull − p_hold = (30, 40): |n| = 100 along it.
@@ -341,9 +345,9 @@ mod tests {
     fn node_deletion_with_auto_arms_pulls_with_the_arm_on_the_pull_side() {
         let p = PlannerConfig {
             pull_px: 100.0,
-            pull_arm: PullArm::Auto,
             ..PlannerConfig::default()
         };
+        assert_eq!(p.pull_arm, PullArm::Auto, "the default");
         // Pull right of hold: the right arm pulls (+x, +y away from hold), the left holds.
         let b = p
             .node_deletion(g(330.0, 280.0, 53.13), g(300.0, 240.0, 143.13))

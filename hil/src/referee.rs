@@ -122,6 +122,10 @@ pub fn reachable_fraction(world: &World) -> f64 {
 
 /// Failure A's detector over one primitive's accumulated jaw events.
 pub fn collision(events: &crate::rig::RigEvents) -> Option<String> {
+    // The first incident in time, with when and what (the flags below are its summary).
+    if let Some(first) = &events.first_a {
+        return Some(first.to_string());
+    }
     if events.jaw_collision {
         return Some("the jaws collided".into());
     }

@@ -149,6 +149,69 @@ pub struct RigEvents {
     pub penetration: bool,
     /// The smallest such node distance seen, over the cable diameter.
     pub min_gap: f64,
+    /// The first failure-A event of these frames, when and what, so a flight log says
+    /// where a grasp went wrong without a debugger.
+    pub first_a: Option<Incident>,
+}
+
+/// A failure-A event as it was first seen.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Incident {
+    /// World time (s).
+    pub t: f64,
+    pub what: IncidentKind,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum IncidentKind {
+    /// The jaws' bodies overlapped; `apart` is the distance between their tips (m) and
+    /// `height` the lower tip's height above the table (m).
+    Collision { apart: f64, height: f64 },
+    /// A tip was driven below the table.
+    IntoTable(Arm),
+    /// A jaw closed on several strands: the first and last node of each (the first
+    /// [`MAX_SPANS`]), and how many there were.
+    Strands {
+        arm: Arm,
+        spans: [(usize, usize); MAX_SPANS],
+        count: usize,
+    },
+}
+
+/// Strands an [`IncidentKind::Strands`] names.
+pub const MAX_SPANS: usize = 3;
+
+impl std::fmt::Display for Incident {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self.what {
+            IncidentKind::Collision { apart, height } => write!(
+                f,
+                "the jaws collided at {:.2} s ({:.1} mm apart, {:.1} mm above the table)",
+                self.t,
+                apart * 1e3,
+                height * 1e3
+            ),
+            IncidentKind::IntoTable(arm) => {
+                write!(
+                    f,
+                    "the {arm:?} jaw was driven into the table at {:.2} s",
+                    self.t
+                )
+            }
+            IncidentKind::Strands { arm, spans, count } => {
+                write!(
+                    f,
+                    "the {arm:?} jaw closed on {count} strands at once at {:.2} s (nodes ",
+                    self.t
+                )?;
+                for (k, (a, b)) in spans.iter().take(count.min(MAX_SPANS)).enumerate() {
+                    let sep = if k == 0 { "" } else { ", " };
+                    write!(f, "{sep}{a}-{b}")?;
+                }
+                write!(f, ")")
+            }
+        }
+    }
 }
 
 /// Smallest distance between cable nodes more than `skip` apart along the cable, over the
@@ -245,6 +308,9 @@ impl<T: RobotTransport> Rig<T> {
         let gap = node_gap(&self.world, skip);
         self.events.min_gap = self.events.min_gap.min(gap);
         self.events.penetration |= gap < PENETRATION_GAP;
+        if self.events.first_a.is_none() {
+            self.events.first_a = self.incident();
+        }
         for arm in Arm::BOTH {
             let (i, e) = (index(arm), self.world.events(arm));
             self.events.jaw_collision |= e.jaw_collision;
@@ -252,6 +318,50 @@ impl<T: RobotTransport> Rig<T> {
             self.events.out_of_reach[i] |= e.out_of_reach;
             self.events.max_strands_held[i] = self.events.max_strands_held[i].max(e.strands_held);
         }
+    }
+
+    /// The failure-A event of the last world frame, if any (collision first, then each
+    /// arm's table and strands, as the referee ranks them).
+    fn incident(&self) -> Option<Incident> {
+        let t = self.world_time.as_secs_f64();
+        let (l, r) = (self.world.events(Arm::Left), self.world.events(Arm::Right));
+        if l.jaw_collision || r.jaw_collision {
+            let (a, b) = (
+                self.world.jaw(Arm::Left).pose(),
+                self.world.jaw(Arm::Right).pose(),
+            );
+            let apart = (a.position - b.position).norm();
+            let height = a.position.z.min(b.position.z);
+            return Some(Incident {
+                t,
+                what: IncidentKind::Collision { apart, height },
+            });
+        }
+        let gap = self.world.params().cable.skip_neighbours + 1;
+        for arm in Arm::BOTH {
+            let e = self.world.events(arm);
+            if e.into_table {
+                return Some(Incident {
+                    t,
+                    what: IncidentKind::IntoTable(arm),
+                });
+            }
+            if e.strands_held > 1 {
+                let mut spans = [(0, 0); MAX_SPANS];
+                let mut count = 0;
+                for (k, span) in self.world.jaw(arm).strand_spans(gap).enumerate() {
+                    if k < MAX_SPANS {
+                        spans[k] = span;
+                    }
+                    count += 1;
+                }
+                return Some(Incident {
+                    t,
+                    what: IncidentKind::Strands { arm, spans, count },
+                });
+            }
+        }
+        None
     }
 
     /// The jaw events accumulated since the last call, and a fresh start.
@@ -294,6 +404,34 @@ mod tests {
         assert!((bl.x - 0.13).abs() < 1e-12 && (br.x - 0.07).abs() < 1e-12);
         assert!((bl.y + 0.02).abs() < 1e-12 && (br.y - 0.02).abs() < 1e-12);
         assert!((bl.z + RCM_HEIGHT).abs() < 1e-12);
+    }
+
+    /// The referee's words for a failure A say when, and which nodes or how close.
+    #[test]
+    fn incidents_name_the_time_and_the_strands() {
+        let two = Incident {
+            t: 15.0167,
+            what: IncidentKind::Strands {
+                arm: Arm::Left,
+                spans: [(17, 20), (53, 55), (0, 0)],
+                count: 2,
+            },
+        };
+        assert_eq!(
+            two.to_string(),
+            "the Left jaw closed on 2 strands at once at 15.02 s (nodes 17-20, 53-55)"
+        );
+        let hit = Incident {
+            t: 13.5,
+            what: IncidentKind::Collision {
+                apart: 0.0081,
+                height: 0.0268,
+            },
+        };
+        assert_eq!(
+            hit.to_string(),
+            "the jaws collided at 13.50 s (8.1 mm apart, 26.8 mm above the table)"
+        );
     }
 
     #[test]

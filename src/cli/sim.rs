@@ -97,9 +97,10 @@ pub struct SimArgs {
     /// The pedal's GPIO line as CHIP:LINE, e.g. /dev/gpiochip0:17 (high while pressed).
     #[arg(long)]
     pedal_line: Option<String>,
-    /// Which arm pulls in a Node Deletion: `left` (the paper's) or `auto` (the arm on the
-    /// pull point's side, so the arms never reach across each other).
-    #[arg(long, value_enum, default_value_t = PullArmMode::Left)]
+    /// Which arm pulls in a Node Deletion: `auto` (the arm on the pull point's side, so
+    /// the arms never reach across each other) or `left` (the paper's words: always the
+    /// left arm).
+    #[arg(long, value_enum, default_value_t = PullArmMode::Auto)]
     pull_arm: PullArmMode,
 }
 

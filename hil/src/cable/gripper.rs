@@ -120,6 +120,24 @@ impl Jaw {
         runs(self.held.iter().map(|h| h.0), gap)
     }
 
+    /// The first and last node of each strand held (runs as [`Jaw::held_strands`]
+    /// counts them).
+    pub fn strand_spans(&self, gap: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
+        let mut nodes = self.held.iter().map(|h| h.0).peekable();
+        std::iter::from_fn(move || {
+            let first = nodes.next()?;
+            let mut last = first;
+            while let Some(&n) = nodes.peek() {
+                if n - last > gap {
+                    break;
+                }
+                last = n;
+                nodes.next();
+            }
+            Some((first, last))
+        })
+    }
+
     /// The grip gives on the held run `lo..=hi` (ascending node indices): the strand
     /// slides one segment through the closed fingers towards the pulled side (`toward_hi`:
     /// towards higher indices). Every held node takes the place of its neighbour on that
@@ -325,5 +343,9 @@ mod tests {
         let mut runs = Vec::new();
         two.held_runs(&mut runs);
         assert_eq!(runs, vec![(3, 4, None), (20, 21, None)]);
+        // Strands as the referee names them: runs closer than the gap are one strand.
+        let spans: Vec<_> = jaw_holding(&[3, 4, 7, 20, 21]).strand_spans(4).collect();
+        assert_eq!(spans, vec![(3, 7), (20, 21)]);
+        assert_eq!(jaw_holding(&[]).strand_spans(4).count(), 0);
     }
 }
