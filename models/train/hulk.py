@@ -258,9 +258,10 @@ def decode_endpoints(ml, mr, window):
     return (pb, pa) if pb[0] < pa[0] else (pa, pb)
 
 
-# Pull-hold spacing the labels show (BRUCE's two points of one Node Deletion), image px:
-# 23.6-103.2 px over 490 in-view training states with a move (seed-3 set and s5), median 37.
-PULL_HOLD_MIN_PX = 20.0
+# Pull-hold spacing (BRUCE's two points of one Node Deletion), image px: the labels show
+# 23.6-103.2 px over 490 in-view training states with a move (seed-3 set and s5), median
+# 37; the lower end is the jaws' own (two open jaws need 24 px), as PULL_HOLD_PX in Rust.
+PULL_HOLD_MIN_PX = 28.0
 PULL_HOLD_MAX_PX = 110.0
 
 
@@ -271,7 +272,9 @@ def decode_pull_hold(mp, mh, window, dmin=PULL_HOLD_MIN_PX, dmax=PULL_HOLD_MAX_P
     pull map's best cell spaced from the hold peak, that peak) - whose cell centres are
     dmin..dmax px apart, the one with the largest mp[a] + mh[b] (the first on a tie); if
     none is, the pull peak and the hold map's best cell other than it. Each point is
-    soft-argmaxed in its own map; no relabelling (pull and hold are distinct roles)."""
+    soft-argmaxed in its own map (each at its cell's centre when the two soft-argmaxes of
+    a spaced pair lean closer than dmin); no relabelling (pull and hold are distinct
+    roles)."""
     rows, cols = mp.shape
     vv, uu = np.mgrid[0:rows, 0:cols]
 
@@ -304,7 +307,10 @@ def decode_pull_hold(mp, mh, window, dmin=PULL_HOLD_MIN_PX, dmax=PULL_HOLD_MAX_P
         b = best_cell(mh, other) or a
     else:
         _, a, b = best
-    return soft_argmax(mp, *a, window), soft_argmax(mh, *b, window)
+    pa, pb = soft_argmax(mp, *a, window), soft_argmax(mh, *b, window)
+    if best is not None and np.hypot(pa[0] - pb[0], pa[1] - pb[1]) < dmin:
+        return soft_argmax(mp, *a, 0.0), soft_argmax(mh, *b, 0.0)
+    return pa, pb
 
 
 def decode(h, window=12.0):
