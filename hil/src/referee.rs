@@ -120,27 +120,10 @@ pub fn reachable_fraction(world: &World) -> f64 {
     n as f64 / pts.len() as f64
 }
 
-/// Failure A's detector over one primitive's accumulated jaw events.
+/// Failure A's detector over one primitive's accumulated jaw events: the first incident
+/// in time, with when and what (the rig records one whenever a failure-A flag is set).
 pub fn collision(events: &crate::rig::RigEvents) -> Option<String> {
-    // The first incident in time, with when and what (the flags below are its summary).
-    if let Some(first) = &events.first_a {
-        return Some(first.to_string());
-    }
-    if events.jaw_collision {
-        return Some("the jaws collided".into());
-    }
-    for (arm, i) in [(Arm::Left, 0), (Arm::Right, 1)] {
-        if events.into_table[i] {
-            return Some(format!("the {arm:?} jaw was driven into the table"));
-        }
-        if events.max_strands_held[i] > 1 {
-            return Some(format!(
-                "the {arm:?} jaw closed on {} strands at once",
-                events.max_strands_held[i]
-            ));
-        }
-    }
-    None
+    events.first_a.as_ref().map(ToString::to_string)
 }
 
 /// Scores the trial's end state.

@@ -75,17 +75,27 @@ pub struct Jaw {
     candidates: Vec<(usize, Vector3<f64>)>,
 }
 
-/// Runs of ascending node indices further apart than `gap`: separate strands.
-fn runs(nodes: impl Iterator<Item = usize>, gap: usize) -> usize {
-    let mut count = 0;
-    let mut last: Option<usize> = None;
-    for i in nodes {
-        if last.is_none_or(|l| i - l > gap) {
-            count += 1;
+/// Strands among ascending node indices: (first, last) of each run whose neighbours are
+/// at most `gap` indices apart.
+fn spans(nodes: impl Iterator<Item = usize>, gap: usize) -> impl Iterator<Item = (usize, usize)> {
+    let mut nodes = nodes.peekable();
+    std::iter::from_fn(move || {
+        let first = nodes.next()?;
+        let mut last = first;
+        while let Some(&n) = nodes.peek() {
+            if n - last > gap {
+                break;
+            }
+            last = n;
+            nodes.next();
         }
-        last = Some(i);
-    }
-    count
+        Some((first, last))
+    })
+}
+
+/// How many separate strands the ascending node indices make (see [`spans`]).
+fn runs(nodes: impl Iterator<Item = usize>, gap: usize) -> usize {
+    spans(nodes, gap).count()
 }
 
 impl Jaw {
@@ -123,19 +133,7 @@ impl Jaw {
     /// The first and last node of each strand held (runs as [`Jaw::held_strands`]
     /// counts them).
     pub fn strand_spans(&self, gap: usize) -> impl Iterator<Item = (usize, usize)> + '_ {
-        let mut nodes = self.held.iter().map(|h| h.0).peekable();
-        std::iter::from_fn(move || {
-            let first = nodes.next()?;
-            let mut last = first;
-            while let Some(&n) = nodes.peek() {
-                if n - last > gap {
-                    break;
-                }
-                last = n;
-                nodes.next();
-            }
-            Some((first, last))
-        })
+        spans(self.held.iter().map(|h| h.0), gap)
     }
 
     /// The grip gives on the held run `lo..=hi` (ascending node indices): the strand
