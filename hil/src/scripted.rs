@@ -146,6 +146,76 @@ pub fn execute_node_deletion_observed(
     Ok(())
 }
 
+/// Moves both arms linearly to `poses` (left, right) together over `secs`.
+fn move_jaws(world: &mut World, poses: [JawPose; 2], secs: f64) -> Result<(), WorldError> {
+    let frame = world.params().frame_dt;
+    let start = Arm::BOTH.map(|arm| *world.jaw(arm).pose());
+    let frames = ((secs / frame).round() as usize).max(1);
+    for k in 1..=frames {
+        let f = k as f64 / frames as f64;
+        for (arm, (a, b)) in Arm::BOTH.into_iter().zip(start.iter().zip(&poses)) {
+            let p = JawPose {
+                position: a.position + (b.position - a.position) * f,
+                yaw: a.yaw + (b.yaw - a.yaw) * f,
+                opening: a.opening + (b.opening - a.opening) * f,
+            };
+            world.command_jaw(arm, p)?;
+        }
+        world.step(frame)?;
+    }
+    Ok(())
+}
+
+/// Executes BRUCE's Reidemeister move with perfect keypoints (Sec. IV-B): the left arm
+/// grasps the endpoint the camera sees on the left and the right arm the other, both
+/// lift, pull their endpoints to the table points `goal` (under w_l and w_r), lower,
+/// release and go home; then the cable settles 1 s. About 5 s of simulated time.
+pub fn execute_reidemeister(
+    world: &mut World,
+    camera: &Camera,
+    goal: [Point3<f64>; 2],
+) -> Result<(), WorldError> {
+    let pts = world.cable_points();
+    let last = pts.len() - 1;
+    let px = |i: usize| camera.project(&pts[i]).map(|(q, _)| q.x);
+    let first_is_left = match (px(0), px(last)) {
+        (Some(a), Some(b)) => a <= b,
+        // A tip behind the camera cannot happen on the rig; fall back to the table's x.
+        _ => pts[0].x <= pts[last].x,
+    };
+    // The grasp sits one node in from each tip, as a jaw closing on the end would.
+    let (inner_first, inner_last) = (1.0, (last - 1) as f64);
+    let ends = if first_is_left {
+        [inner_first, inner_last]
+    } else {
+        [inner_last, inner_first]
+    };
+    let open = world.params().jaw.max_opening;
+    let grasp = ends.map(|at| {
+        let (p, t) = cable_point(world, at);
+        grasp_pose(world, &p, &t, open)
+    });
+    let closed = |p: &JawPose| JawPose { opening: 0.0, ..*p };
+    move_jaws(world, grasp.map(|g| above(&g, 0.015)), 0.6)?;
+    move_jaws(world, grasp, 0.3)?;
+    move_jaws(world, grasp.map(|g| closed(&g)), 0.2)?;
+    let lifted = grasp.map(|g| above(&closed(&g), LIFT));
+    move_jaws(world, lifted, 0.3)?;
+    let pulled = [0, 1].map(|i| JawPose {
+        position: Point3::new(goal[i].x, goal[i].y, lifted[i].position.z),
+        ..lifted[i]
+    });
+    move_jaws(world, pulled, 2.0)?;
+    let lowered = pulled.map(|p| above(&p, -LIFT));
+    move_jaws(world, lowered, 0.3)?;
+    let released = lowered.map(|p| JawPose { opening: open, ..p });
+    move_jaws(world, released, 0.2)?;
+    move_jaws(world, released.map(|p| above(&p, 0.02)), 0.3)?;
+    move_jaws(world, world.params().home, 0.5)?;
+    world.step(1.0)?;
+    Ok(())
+}
+
 /// Outcome of one scripted Node Deletion.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub struct NodeDeletionOutcome {

@@ -25,6 +25,11 @@ pub struct DatasetArgs {
     /// Oracle Node Deletions recorded after each initial knot (partly loosened states).
     #[arg(long, default_value_t = 3)]
     steps: usize,
+    /// Start each episode as the closed loop does: record the generated knot, then pull
+    /// its endpoints to w_l and w_r (the planner's defaults) with a Reidemeister move and
+    /// record the state after it, before the Node Deletions.
+    #[arg(long)]
+    reidemeister: bool,
 }
 
 pub fn run(a: DatasetArgs) -> Result<ExitCode> {
@@ -32,6 +37,10 @@ pub fn run(a: DatasetArgs) -> Result<ExitCode> {
     let cfg = EpisodeConfig {
         seed: a.seed,
         steps: a.steps,
+        reidemeister: a.reidemeister.then(|| {
+            let p = untangle::planner::PlannerConfig::default();
+            [p.w_l, p.w_r]
+        }),
     };
     let n = a.n;
     let summary = write_dataset(a.kind, n, cfg, &a.out, |done| {
@@ -42,7 +51,7 @@ pub fn run(a: DatasetArgs) -> Result<ExitCode> {
     let secs = start.elapsed().as_secs_f64();
     println!(
         "{}: {} items from {} states of {} episodes in {secs:.1} s ({:.2} states/s); \
-         skipped scenes per tier 1-4: {:?}; failed node deletions: {}; pairs: {}; knots: {}",
+         skipped scenes per tier 1-4: {:?}; failed node deletions: {}; failed Reidemeister moves: {}; pairs: {}; knots: {}",
         summary.kind,
         summary.items,
         summary.states,
@@ -50,6 +59,7 @@ pub fn run(a: DatasetArgs) -> Result<ExitCode> {
         summary.states as f64 / secs,
         summary.skipped_per_tier,
         summary.failed_node_deletions,
+        summary.failed_reidemeisters,
         summary.pairs,
         summary.knots.join(", ")
     );

@@ -16,7 +16,7 @@ use rand_chacha::ChaCha8Rng;
 use serde::Serialize;
 use untangle_hil::camera::Camera;
 use untangle_hil::render::{Look, RenderError, Renderer};
-use untangle_hil::scripted::{execute_node_deletion, oracle_node_deletion};
+use untangle_hil::scripted::{execute_node_deletion, execute_reidemeister, oracle_node_deletion};
 use untangle_hil::topology::{GroundTruth, GroundTruthError, Projection};
 use untangle_hil::world::{World, WorldError};
 
@@ -56,6 +56,8 @@ pub enum DatasetError {
         path: String,
         source: image::ImageError,
     },
+    #[error("dataset: the Reidemeister targets {w:?} (px) do not meet the table")]
+    Target { w: [[f64; 2]; 2] },
     #[error("dataset: --n must be at least 1")]
     Empty,
 }
@@ -75,8 +77,11 @@ pub struct State {
     pub episode: u64,
     pub tier: u8,
     pub world_seed: u64,
-    /// Oracle Node Deletions executed before this state (0 = the generated knot).
+    /// Oracle Node Deletions executed before this state (0 = the generated knot, or the
+    /// state right after the Reidemeister move).
     pub step: usize,
+    /// Whether the episode's Reidemeister move ran before this state.
+    pub reidemeister: bool,
     pub truth: GroundTruth,
     /// Left/right endpoints with the end segment's orientation.
     pub left: CablePoint,
@@ -97,6 +102,11 @@ pub struct EpisodeConfig {
     pub seed: u64,
     /// Oracle Node Deletions recorded after the initial state (partly loosened states).
     pub steps: usize,
+    /// The pixels w_l and w_r when each episode starts as the closed loop does, with a
+    /// Reidemeister move that pulls the endpoints there (Alg. 1's first line), recorded
+    /// after the generated knot and before the Node Deletions. `None`: Node Deletions
+    /// straight from the generated knot (how the shipped models' data was made).
+    pub reidemeister: Option<[[f64; 2]; 2]>,
 }
 
 /// Draws episodes in order j = 0, 1, … and hands each state to `sink` until it has
@@ -111,6 +121,8 @@ pub struct Episodes {
     pub skipped: [usize; 4],
     /// Node Deletions whose execution failed in the physics (the episode stops there).
     pub failed_steps: usize,
+    /// Reidemeister moves whose execution failed (the episode stops at its first state).
+    pub failed_reidemeisters: usize,
 }
 
 /// The looks (lighting, textures, camera noise) of a dataset of seed `seed` come, one per
@@ -133,6 +145,7 @@ impl Episodes {
             next_episode: 0,
             skipped: [0; 4],
             failed_steps: 0,
+            failed_reidemeisters: 0,
         })
     }
 
@@ -168,7 +181,19 @@ impl Episodes {
                 knot: k.name().to_string(),
             });
         }
-        let mut states = vec![self.state(&world, j, tier, seed, 0)?];
+        let mut states = vec![self.state(&world, j, tier, seed, 0, false)?];
+        if let Some(w) = self.cfg.reidemeister {
+            let goal = w.map(|[x, y]| self.camera.unproject_to_plane(&Point2::new(x, y), 0.0));
+            let [Some(l), Some(r)] = goal else {
+                return Err(DatasetError::Target { w });
+            };
+            if execute_reidemeister(&mut world, &self.camera, [l, r]).is_err() {
+                self.failed_reidemeisters += 1;
+                return Ok(states);
+            }
+            states.push(self.state(&world, j, tier, seed, 0, true)?);
+        }
+        let reidemeister = self.cfg.reidemeister.is_some();
         for step in 1..=self.cfg.steps {
             let Some(nd) = oracle_node_deletion(&world, &self.camera) else {
                 break;
@@ -177,7 +202,7 @@ impl Episodes {
                 self.failed_steps += 1;
                 break;
             }
-            states.push(self.state(&world, j, tier, seed, step)?);
+            states.push(self.state(&world, j, tier, seed, step, reidemeister)?);
         }
         Ok(states)
     }
@@ -189,6 +214,7 @@ impl Episodes {
         tier: u8,
         seed: u64,
         step: usize,
+        reidemeister: bool,
     ) -> Result<State, DatasetError> {
         let look = Look::sample(&mut self.look_rng);
         let image = self
@@ -222,6 +248,7 @@ impl Episodes {
             tier,
             world_seed: seed,
             step,
+            reidemeister,
             left: end(l),
             right: end(r),
             pull: nd.map(|n| along(n.pull_at)),
@@ -266,11 +293,55 @@ mod tests {
         assert!(world_seed(1, 999_999) < world_seed(2, 0));
     }
 
+    /// With a Reidemeister move, the second state of an episode is the cable pulled out
+    /// between w_l and w_r, as the closed loop's first decision leaves it: its endpoints
+    /// near the targets and far apart, and the Node Deletions start from there.
+    #[test]
+    fn a_reidemeister_episode_records_the_cable_pulled_to_w_l_and_w_r() {
+        let w = [[200.0, 240.0], [440.0, 240.0]];
+        let mut eps = Episodes::new(EpisodeConfig {
+            seed: 4,
+            steps: 1,
+            reidemeister: Some(w),
+        })
+        .unwrap();
+        let states = eps.next_episode().unwrap();
+        assert_eq!(eps.failed_reidemeisters, 0);
+        assert!(states.len() >= 2, "skipped: {:?}", eps.skipped);
+        let flags: Vec<(usize, bool)> = states.iter().map(|s| (s.step, s.reidemeister)).collect();
+        assert_eq!(flags[..2], [(0, false), (0, true)]);
+        if states.len() > 2 {
+            assert_eq!(flags[2], (1, true));
+        }
+        let (before, after) = (&states[0], &states[1]);
+        let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
+        eprintln!(
+            "left {:?} -> {:?}, right {:?} -> {:?}",
+            before.left.px, after.left.px, before.right.px, after.right.px
+        );
+        assert!(
+            d(after.left.px, w[0]) < 30.0,
+            "left end at {:?}",
+            after.left.px
+        );
+        assert!(
+            d(after.right.px, w[1]) < 30.0,
+            "right end at {:?}",
+            after.right.px
+        );
+        assert!(d(after.left.px, after.right.px) > d(before.left.px, before.right.px));
+    }
+
     /// An episode of a tier-1 scene: the states carry the ground truth, the keypoints lie
     /// on the centre line, and the oracle's moves change the scene.
     #[test]
     fn episode_states_are_labelled_from_the_ground_truth() {
-        let mut eps = Episodes::new(EpisodeConfig { seed: 4, steps: 1 }).unwrap();
+        let mut eps = Episodes::new(EpisodeConfig {
+            seed: 4,
+            steps: 1,
+            reidemeister: None,
+        })
+        .unwrap();
         let states = eps.next_episode().unwrap();
         assert!(!states.is_empty(), "skipped: {:?}", eps.skipped);
         let s = &states[0];

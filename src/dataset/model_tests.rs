@@ -107,6 +107,7 @@ fn heldout_states(want: usize) -> Vec<State> {
     let mut eps = Episodes::new(EpisodeConfig {
         seed: HELDOUT_SEED,
         steps: 2,
+        reidemeister: None,
     })
     .unwrap();
     let mut states = Vec::new();
@@ -258,6 +259,7 @@ fn reference_figures(
     let mut looks = Episodes::new(EpisodeConfig {
         seed: HELDOUT_SEED,
         steps: 2,
+        reidemeister: None,
     })
     .unwrap()
     .look_rng

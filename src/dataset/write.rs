@@ -40,6 +40,9 @@ pub struct Summary {
     /// Scenes that failed to generate, per tier 1..=4 (skipped, not fatal).
     pub skipped_per_tier: [usize; 4],
     pub failed_node_deletions: usize,
+    /// Whether each episode started with a Reidemeister move to w_l, w_r.
+    pub reidemeister: bool,
+    pub failed_reidemeisters: usize,
     /// Knot classes seen (for the held-out check), sorted.
     pub knots: Vec<String>,
     /// Scene ids with exactly one crossing and no knot: candidates for I_ref (Eq. 4).
@@ -138,6 +141,7 @@ pub fn write_dataset(
         kind: format!("{kind:?}").to_lowercase(),
         seed: cfg.seed,
         steps: cfg.steps,
+        reidemeister: cfg.reidemeister.is_some(),
         ..Summary::default()
     };
     let mut knots = std::collections::BTreeSet::new();
@@ -231,6 +235,7 @@ pub fn write_dataset(
     }
     summary.skipped_per_tier = eps.skipped;
     summary.failed_node_deletions = eps.failed_steps;
+    summary.failed_reidemeisters = eps.failed_reidemeisters;
     summary.knots = knots.into_iter().collect();
     let path = out.join("summary.json");
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
@@ -328,7 +333,11 @@ mod tests {
             assert!(tier.classes().iter().all(|k| !k.is_held_out()), "tier {t}");
         }
         let dir = scratch("spiderman");
-        let cfg = EpisodeConfig { seed: 7, steps: 1 };
+        let cfg = EpisodeConfig {
+            seed: 7,
+            steps: 1,
+            reidemeister: None,
+        };
         let s = write_dataset(DatasetKind::Spiderman, 3, cfg, &dir, |_| {}).unwrap();
         assert_eq!(s.items, 3);
         let rows = lines(&dir.join("labels.jsonl"));
@@ -366,7 +375,11 @@ mod tests {
     #[test]
     fn loki_crops_put_the_keypoint_at_the_labelled_target() {
         let dir = scratch("loki");
-        let cfg = EpisodeConfig { seed: 8, steps: 0 };
+        let cfg = EpisodeConfig {
+            seed: 8,
+            steps: 0,
+            reidemeister: None,
+        };
         let s = write_dataset(DatasetKind::Loki, 4, cfg, &dir, |_| {}).unwrap();
         assert_eq!(s.items, 4);
         for r in lines(&dir.join("labels.jsonl")) {
