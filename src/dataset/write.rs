@@ -76,6 +76,7 @@ struct CropLine {
     world_seed: u64,
     tier: u8,
     step: usize,
+    reidemeister: bool,
     knot: String,
     keypoint: &'static str,
     /// The true keypoint (frame px) and the window centre c after clamping.
@@ -207,6 +208,7 @@ pub fn write_dataset(
                                 world_seed: state.world_seed,
                                 tier: state.tier,
                                 step: state.step,
+                                reidemeister: state.reidemeister,
                                 knot: state.truth.knot.clone(),
                                 keypoint: name,
                                 keypoint_px: kp.px,
