@@ -315,10 +315,6 @@ mod tests {
         }
         let (before, after) = (&states[0], &states[1]);
         let d = |a: [f64; 2], b: [f64; 2]| (a[0] - b[0]).hypot(a[1] - b[1]);
-        eprintln!(
-            "left {:?} -> {:?}, right {:?} -> {:?}",
-            before.left.px, after.left.px, before.right.px, after.right.px
-        );
         assert!(
             d(after.left.px, w[0]) < 30.0,
             "left end at {:?}",

@@ -4,4 +4,5 @@
 
 mod bench;
 mod chart;
+mod dataset;
 mod perceive;
