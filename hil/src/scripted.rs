@@ -54,16 +54,20 @@ pub fn move_jaw_observed(
     let frames = ((secs / frame).round() as usize).max(1);
     for k in 1..=frames {
         let f = k as f64 / frames as f64;
-        let p = JawPose {
-            position: start.position + (pose.position - start.position) * f,
-            yaw: start.yaw + (pose.yaw - start.yaw) * f,
-            opening: start.opening + (pose.opening - start.opening) * f,
-        };
-        world.command_jaw(arm, p)?;
+        world.command_jaw(arm, lerp(&start, &pose, f))?;
         world.step(frame)?;
         observe(world);
     }
     Ok(())
+}
+
+/// The pose a fraction `f` of the way from `a` to `b` (position, yaw and opening).
+fn lerp(a: &JawPose, b: &JawPose, f: f64) -> JawPose {
+    JawPose {
+        position: a.position + (b.position - a.position) * f,
+        yaw: a.yaw + (b.yaw - a.yaw) * f,
+        opening: a.opening + (b.opening - a.opening) * f,
+    }
 }
 
 /// Grasp pose for a strand at `p` running along `tangent`: closing axis across it
@@ -154,12 +158,7 @@ fn move_jaws(world: &mut World, poses: [JawPose; 2], secs: f64) -> Result<(), Wo
     for k in 1..=frames {
         let f = k as f64 / frames as f64;
         for (arm, (a, b)) in Arm::BOTH.into_iter().zip(start.iter().zip(&poses)) {
-            let p = JawPose {
-                position: a.position + (b.position - a.position) * f,
-                yaw: a.yaw + (b.yaw - a.yaw) * f,
-                opening: a.opening + (b.opening - a.opening) * f,
-            };
-            world.command_jaw(arm, p)?;
+            world.command_jaw(arm, lerp(a, b, f))?;
         }
         world.step(frame)?;
     }
