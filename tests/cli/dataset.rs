@@ -1,16 +1,10 @@
 //! `untangle dataset hulk|loki|spiderman --n N --seed S --out DIR` as a user runs it.
 
 use std::path::PathBuf;
-use std::process::{Command, Output};
+
+use super::untangle;
 
 use serde_json::Value;
-
-fn untangle(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_untangle"))
-        .args(args)
-        .output()
-        .expect("the untangle binary starts")
-}
 
 fn scratch(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!(

@@ -6,3 +6,13 @@ mod bench;
 mod chart;
 mod dataset;
 mod perceive;
+
+use std::process::{Command, Output};
+
+/// The built `untangle` binary run with `args` (no stdin).
+fn untangle(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_untangle"))
+        .args(args)
+        .output()
+        .expect("the untangle binary starts")
+}

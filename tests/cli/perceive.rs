@@ -2,17 +2,12 @@
 //! shipped models in `models/`.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
+
+use super::untangle;
 
 use image::{Rgb, RgbImage};
 use serde_json::Value;
-
-fn untangle(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_untangle"))
-        .args(args)
-        .output()
-        .expect("the untangle binary starts")
-}
 
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
