@@ -7,21 +7,28 @@ spiderman_embed.onnx ([1,3,480,640] -> [1,D]) + spiderman_compare.onnx ([1,2D] -
         --out-compare models/spiderman_compare.onnx
 
 Architecture (ours; the paper's is a 6-channel ResNet-18 on the stacked pair): a frame is
-embedded once (AveragePool(4) to 160x120, a small conv net, global mean + max pooling,
-linear -> D); the comparison is logits = W (e1 - e2) (no bias), so d(I1, I2) and d(I2, I1)
-are exact complements and a decision costs one backbone pass per new frame.
+embedded once (AveragePool(--pool) in the graph, a small conv net), so a decision costs one
+backbone pass per new frame, in one of two heads (--head):
+- linear: global mean + max pooling, linear -> D = 16; the comparison is logits =
+  w (e1 - e2) (no bias): a learned scalar density score, compared.
+- pair: the last map, 1x1-reduced to PAIR_C channels, flattened (D = PAIR_C x h x w);
+  the comparison runs a small conv head on both maps (PairCompare), score = g(f1, f2) -
+  g(f2, f1). It can tell where two frames' strands differ, which a summary cannot.
+Either way d(I1, I2) and d(I2, I1) are exact complements.
 
-Loss: binary cross-entropy (as the paper) on every ordered pair of a batch whose densities
+Loss: binary cross-entropy (as the paper) on every ordered pair (pair head: up to
+MAX_PAIRS unordered pairs) of a batch whose densities
 (HIL density, hil/src/density.rs) differ by more than TIE — which includes the
 consecutive-step pairs of the oracle's untangling runs when they share a batch — plus an
-auxiliary regression (weight --aux) of the scalar score s(I) = w . e(I) onto the density
+auxiliary regression (weight --aux) of a scalar score (linear: s(I) = w . e(I); pair: a
+training-only linear map of the map's mean + max) onto the density
 through a learned affine map: the label is a scalar, so every scene carries its own
 supervision, not only its ordering against the other 31 of its batch. Augmentation (the
 paper's): image adjustments and affine transforms (rotation, mirror, scale, shift),
 density being invariant to them.
 
-Inputs are cached as the pooled 160x120 frames rounded to uint8 (`--cache`), so training
-reads thousands of scenes from memory; the exported graph pools the full frame itself.
+Inputs are cached as the pooled frames (160x120 or 320x240) rounded to uint8 (`--cache`),
+so training reads thousands of scenes from memory; the exported graph pools the full frame itself.
 Evaluation (held-out figures, the Eq. 4 reference comparison): spiderman_eval.py.
 """
 import argparse
@@ -46,6 +53,8 @@ def set_pool(k):
     global POOL, W, H
     POOL, W, H = k, common.FRAME_W // k, common.FRAME_H // k
 D = 16
+PAIR_C = 32  # channels of the pair form's embedding map (--head pair)
+MAX_PAIRS = 256  # pairs of a batch the pair form's loss reads
 TIE = spiderman_eval.TIE
 
 # Backbones: (channels, stride) of each 3x3 conv (BatchNorm + ReLU after each); channel
@@ -66,18 +75,34 @@ def block(cin, cout, stride=1):
 
 
 class EmbedNet(nn.Module):
-    def __init__(self, arch="s"):
+    """The backbone. Linear form: global mean + max of its last map -> linear -> D. Pair
+    form (`pair=True`): a 1x1 conv to PAIR_C channels, flattened (C, h, w order), so the
+    comparison can look at where the strands are, not only at a summary; `aux_score` is
+    the training-only scalar the density regression reads."""
+
+    def __init__(self, arch="s", pair=False):
         super().__init__()
         layers, cin = [], 3
         for cout, stride in ARCHS[arch]:
             layers.append(block(cin, cout, stride))
             cin = cout
         self.f = nn.Sequential(*layers)
-        self.fc = nn.Linear(2 * cin, D)
+        self.pair = pair
+        if pair:
+            self.reduce = nn.Conv2d(cin, PAIR_C, 1)
+            self.aux = nn.Linear(2 * PAIR_C, 1)
+        else:
+            self.fc = nn.Linear(2 * cin, D)
 
     def forward(self, x):
         f = self.f(x)
+        if self.pair:
+            return self.reduce(f).flatten(1)
         return self.fc(torch.cat([f.mean(dim=(2, 3)), f.amax(dim=(2, 3))], 1))
+
+    def aux_score(self, e):
+        m = e.view(e.shape[0], PAIR_C, -1)
+        return self.aux(torch.cat([m.mean(2), m.amax(2)], 1))[:, 0]
 
 
 class Compare(nn.Module):
@@ -90,8 +115,48 @@ class Compare(nn.Module):
     def score(self, e1, e2):
         return ((e1 - e2) * self.w).sum(-1)
 
+    def matrix(self, e1, e2):
+        """S[i, j] = score(e1[i], e2[j])."""
+        return self.score(e1[:, None, :], e2[None, :, :])
+
     def forward(self, pair_embedding):
         e1, e2 = pair_embedding[:, :D], pair_embedding[:, D:]
+        s = self.score(e1, e2)[:, None] * 0.5
+        return torch.cat([-s, s], 1)
+
+
+class PairCompare(nn.Module):
+    """The pair form's head: g(f1, f2) = convs on [f1, f2, f1 - f2] (the two frames' maps,
+    PAIR_C x h x w each), mean + max, linear; score = g(f1, f2) - g(f2, f1), so d(I1, I2)
+    and d(I2, I1) stay exact complements. No BatchNorm: its batches are pairs."""
+
+    def __init__(self, h, w):
+        super().__init__()
+        self.h, self.w = h, w
+        self.dim = PAIR_C * h * w
+        self.g = nn.Sequential(nn.Conv2d(3 * PAIR_C, 64, 3, padding=1), nn.ReLU(inplace=True),
+                               nn.Conv2d(64, 64, 3, padding=1), nn.ReLU(inplace=True))
+        self.fc = nn.Linear(128, 1)
+
+    def raw(self, e1, e2):
+        f1 = e1.reshape(-1, PAIR_C, self.h, self.w)
+        f2 = e2.reshape(-1, PAIR_C, self.h, self.w)
+        y = self.g(torch.cat([f1, f2, f1 - f2], 1))
+        return self.fc(torch.cat([y.mean(dim=(2, 3)), y.amax(dim=(2, 3))], 1))[:, 0]
+
+    def score(self, e1, e2):
+        return self.raw(e1, e2) - self.raw(e2, e1)
+
+    def matrix(self, e1, e2, chunk=512):
+        """S[i, j] = score(e1[i], e2[j]), in chunks of pairs."""
+        i, j = torch.meshgrid(torch.arange(len(e1)), torch.arange(len(e2)), indexing="ij")
+        i, j = i.flatten(), j.flatten()
+        s = torch.cat([self.score(e1[i[k:k + chunk]], e2[j[k:k + chunk]])
+                       for k in range(0, len(i), chunk)])
+        return s.view(len(e1), len(e2))
+
+    def forward(self, pair_embedding):
+        e1, e2 = pair_embedding[:, :self.dim], pair_embedding[:, self.dim:]
         s = self.score(e1, e2)[:, None] * 0.5
         return torch.cat([-s, s], 1)
 
@@ -159,6 +224,22 @@ def pair_loss(s, dens):
     return F.binary_cross_entropy_with_logits(sd[valid], (dd[valid] > 0).float())
 
 
+def pair_loss_pairwise(cmp, e, dens, gen):
+    """The pair form's BCE on up to MAX_PAIRS unordered pairs i < j of a batch whose
+    densities differ by more than TIE (the head is antisymmetric, so (j, i) adds
+    nothing); None when there are none."""
+    i, j = torch.triu_indices(len(e), len(e), 1)
+    dd = dens[i] - dens[j]
+    keep = dd.abs() > TIE
+    i, j, dd = i[keep], j[keep], dd[keep]
+    if len(i) == 0:
+        return None
+    if len(i) > MAX_PAIRS:
+        pick = torch.randperm(len(i), generator=gen)[:MAX_PAIRS]
+        i, j, dd = i[pick], j[pick], dd[pick]
+    return F.binary_cross_entropy_with_logits(cmp.score(e[i], e[j]), (dd > 0).float())
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--data", required=True, nargs="+")
@@ -169,6 +250,10 @@ def main():
     ap.add_argument("--arch", default="s", choices=sorted(ARCHS))
     ap.add_argument("--pool", type=int, default=4, choices=(2, 4),
                     help="the graph's input AveragePool (4: 160x120, 2: 320x240)")
+    ap.add_argument("--head", default="linear", choices=("linear", "pair"),
+                    help="linear: a 16-d embedding, w.(e1-e2); pair: the flattened map and "
+                         "a conv head on both (PairCompare)")
+    ap.add_argument("--init-backbone", help="take only the backbone (f.*) from this .pt")
     ap.add_argument("--aux", type=float, default=0.5, help="weight of the density regression")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out-embed", required=True)
@@ -191,7 +276,18 @@ def main():
     print(f"loaded {sizes} = {len(x)} scenes in {t}; density {dens.min():.2f}..{dens.max():.2f}",
           flush=True)
     val = load(args.val, args.cache) if args.val else None
-    net, cmp = EmbedNet(args.arch), Compare()
+    pair = args.head == "pair"
+    net = EmbedNet(args.arch, pair)
+    if pair:
+        with torch.no_grad():
+            fh, fw = net.f(torch.zeros(1, 3, H, W)).shape[2:]
+        cmp = PairCompare(fh, fw)
+    else:
+        cmp = Compare()
+    dim = cmp.dim if pair else D
+    if args.init_backbone:
+        state = torch.load(args.init_backbone)["net"]
+        net.load_state_dict({k: v for k, v in state.items() if k.startswith("f.")}, strict=False)
     affine = nn.Parameter(torch.tensor([1.0, 0.0]))  # density ~ a * s + b (aux loss only)
     if args.init:
         state = torch.load(args.init)
@@ -212,8 +308,13 @@ def main():
         tot, tot_aux, n = 0.0, 0.0, 0
         for i in range(per_epoch):
             idx = perm[i * args.batch:(i + 1) * args.batch]
-            s = cmp.w @ net(augment(x[idx], gen)).T  # the scalar score of each scene
-            lp = pair_loss(s, dens[idx])
+            e = net(augment(x[idx], gen))
+            if pair:
+                s = net.aux_score(e)
+                lp = pair_loss_pairwise(cmp, e, dens[idx], gen)
+            else:
+                s = cmp.w @ e.T  # the scalar score of each scene
+                lp = pair_loss(s, dens[idx])
             la = F.smooth_l1_loss(affine[0] * s + affine[1], dens[idx])
             loss = la * args.aux if lp is None else lp + args.aux * la
             opt.zero_grad()
@@ -234,17 +335,21 @@ def main():
     net.eval()
     torch.save({"net": net.state_dict(), "cmp": cmp.state_dict(), "affine": affine.data},
                args.out_embed + ".pt")
-    res = {"train": spiderman_eval.evaluate(net, cmp, *sets[0], data=args.data[0])}
+    # the pair form runs its head once per ordered pair: its train figure reads fewer scenes
+    n_train = 200 if pair else len(sets[0][0])
+    res = {"train": spiderman_eval.evaluate(net, cmp, *[a[:n_train] for a in sets[0]],
+                                            data=args.data[0])}
     if val is not None:
         ref = spiderman_eval.load_refs(args.val_ref, len(val[0]), POOL) if args.val_ref else None
         res["heldout"] = spiderman_eval.evaluate(net, cmp, *val, data=args.val, refs=ref)
     eb = common.export(ExportedEmbed(net), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),
                        args.out_embed, ["image"], ["embedding"])
-    cb = common.export(cmp, torch.zeros(1, 2 * D), args.out_compare, ["pair_embedding"],
+    cb = common.export(cmp, torch.zeros(1, 2 * dim), args.out_compare, ["pair_embedding"],
                        ["logits"])
     res.update({"bytes_embed": eb, "bytes_compare": cb, "seed": args.seed, "arch": args.arch,
                 "params": n_params, "pool": POOL, "epochs_run": epoch + 1, "train_time": str(t),
-                "data": sizes, "init": args.init, "aux": args.aux, "batch": args.batch, "lr": args.lr, "D": D,
+                "data": sizes, "init": args.init, "aux": args.aux, "batch": args.batch, "lr": args.lr, "D": dim, "head": args.head,
+                "init_backbone": args.init_backbone,
                 "log": log})
     print(json.dumps({k: v for k, v in res.items() if k != "log"}, indent=1))
     with open(args.out_embed + ".metrics.json", "w") as f:

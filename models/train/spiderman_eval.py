@@ -107,7 +107,7 @@ def evaluate(net, cmp, rows, x, dens=None, data=None, refs=None):
 
     e = embed(x)
     with torch.no_grad():
-        S = cmp.score(e[:, None, :], e[None, :, :]).numpy()
+        S = cmp.matrix(e, e).numpy()
     res = pair_metrics(S, rows, read_pairs(data))
     if refs is not None:
         with torch.no_grad():

@@ -144,8 +144,10 @@ const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 /// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
 /// and the Eq. 4 reference comparison's balanced accuracy (see [`reference_figures`]).
-const SPIDERMAN_PAIR_ACCURACY: f64 = 0.88;
-const SPIDERMAN_REFERENCE_BALANCED: f64 = 0.89;
+/// Seed 900 (the pairwise head of 2026-12-17): 90.7 % and 91.2 %; here (16 states of seed
+/// 977) 186/228 = 0.82 and 0.83 (the model before it, 88.4 % / 89.1 %: 0.84 and 0.83).
+const SPIDERMAN_PAIR_ACCURACY: f64 = 0.90;
+const SPIDERMAN_REFERENCE_BALANCED: f64 = 0.91;
 /// |Δdensity| at or below which a pair has no order (models/train/spiderman_eval.py).
 const SPIDERMAN_TIE: f64 = 0.05;
 

@@ -262,8 +262,9 @@ fn lifted_input_pool_gives_the_files_outputs() {
         let path = models.join(file);
         let mut lifted = TractModel::load(&path, &spec).unwrap();
         let mut plain = TractModel::load_with(&path, &spec, false).unwrap();
-        // HULK (2026-12-15) reads the frame 2×2-pooled, LOKI and the embedder 4×4.
-        let k = if file == "hulk.onnx" { 2 } else { 4 };
+        // HULK (2026-12-15) and the embedder (2026-12-17) read the frame 2×2-pooled,
+        // LOKI 4×4.
+        let k = if file == "loki.onnx" { 4 } else { 2 };
         assert_eq!((lifted.input_pool(), plain.input_pool()), (k, 1), "{file}");
         let want = plain.run(std::slice::from_ref(input)).unwrap();
         let got = lifted.run(std::slice::from_ref(input)).unwrap();
