@@ -18,6 +18,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
+import bruce_regions
 import common
 
 POOL = 4  # input pooling inside the graph: 640x480 -> 160x120
@@ -417,7 +418,36 @@ def evaluate(net, x, pts, has_oracle, rows=None):
                 ok[name].append(abs(near - k) <= 3 and seg[near] <= 8.0)
         res["pull_right_strand"] = float(np.mean(ok["pull"])) if ok["pull"] else None
         res["hold_right_strand"] = float(np.mean(ok["hold"])) if ok["hold"] else None
+        res.update(grasp_figures(rows, pred, m))
     return res, pred
+
+
+def grasp_figures(rows, pred, has_oracle):
+    """Pull and hold against every point BRUCE would have accepted for the labelled Node
+    Deletion (`bruce_regions`): the label is one offset of a ~37 px stretch, chosen by
+    clearance. Median distance to the stretches; the rate at which the predicted point
+    grasps one (nearest cable point inside, within 8 px); the rate for both at once."""
+    dist = {"pull": [], "hold": []}
+    grasp = {"pull": [], "hold": []}
+    both, skipped = [], 0
+    for i, r in enumerate(rows):
+        if not has_oracle[i]:
+            continue
+        reg = bruce_regions.regions(r)
+        if reg is None:
+            skipped += 1
+            continue
+        for j, name in ((2, "pull"), (3, "hold")):
+            d, g = bruce_regions.grasp_check(r, reg, name, pred[i, j])
+            dist[name].append(d)
+            grasp[name].append(g)
+        both.append(grasp["pull"][-1] and grasp["hold"][-1])
+    out = {"grasp_unreconstructed": skipped}
+    for name in ("pull", "hold"):
+        out[f"{name}_to_stretch_median_px"] = float(np.median(dist[name])) if dist[name] else None
+        out[f"{name}_grasps_stretch"] = float(np.mean(grasp[name])) if grasp[name] else None
+    out["pull_and_hold_grasp"] = float(np.mean(both)) if both else None
+    return out
 
 
 def segment_dist(poly, p):

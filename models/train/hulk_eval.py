@@ -1,12 +1,14 @@
 """Held-out figures of exported HULKs, side by side on the same scenes:
 
     python models/train/hulk_eval.py --models models/hulk.onnx /tmp/old/hulk.onnx \
-        --data /work/data/val900 /work/data/val902 [--arch u3p2]
+        --data /work/data/val900 /work/data/val902 [--arch u3p2] [--by-kind]
 
 Each model's figures are `hulk.evaluate`'s (the runtime's decode; the card's columns),
 per dataset and on all of them. With two models it also counts, scene by scene, which
 one put pull and hold closer to the label: on a few dozen scenes a paired count says
-more than two medians.
+more than two medians. `--by-kind` adds each set's rows split by the kind of state:
+the generated knot (step 0), right after the Reidemeister move (step 0 of a
+`--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1).
 """
 import argparse
 import json
@@ -25,11 +27,28 @@ def errors(pred, pts, has_oracle):
     return d[m, 2], d[m, 3]
 
 
+def kind(row):
+    if row["step"] >= 1:
+        return "after-deletions"
+    return "after-reidemeister" if row.get("reidemeister") else "generated"
+
+
+def by_kind(loaded):
+    """The non-empty parts of one loaded set, by `kind`."""
+    r, xs, p, h = loaded
+    for k in ("generated", "after-reidemeister", "after-deletions"):
+        idx = [i for i, row in enumerate(r) if kind(row) == k]
+        if idx:
+            t = torch.tensor(idx)
+            yield k, ([r[i] for i in idx], xs[t], p[t], h[t])
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", nargs="+", required=True, help="exported HULKs (.onnx)")
     ap.add_argument("--data", nargs="+", required=True, help="held-out dataset dirs")
     ap.add_argument("--arch", choices=sorted(hulk.ARCHS), default="u3p2")
+    ap.add_argument("--by-kind", action="store_true", help="also split each set by kind of state")
     args = ap.parse_args()
     common.setup(0, 2)
     make_net, pool = hulk.ARCHS[args.arch]
@@ -37,6 +56,8 @@ def main():
     sets = [(d, hulk.load(d)) for d in args.data]
     rows = [r for _, s in sets for r in s[0]]
     x, pts, ho = (torch.cat([s[i] for _, s in sets]) for i in (1, 2, 3))
+    if args.by_kind:
+        sets += [(f"{d}:{k}", part) for d, s in list(sets) for k, part in by_kind(s)]
     out, errs = {}, []
     for path in args.models:
         net = make_net(False)
