@@ -8,7 +8,9 @@
 //! call when the model allows), and SPiDERMan's three comparisons for a new
 //! post-Node-Deletion frame (d(I_t', I_t'-1), d(I_t', I_t'-5), d(I_ref, I_t')) including
 //! preparing that frame. The same with LOKI on all four keypoints is timed too.
-//! `--profile` adds each model's time per node of its optimised plan.
+//! `--profile` adds each model's time per node of its optimised plan. A fixed reference
+//! workload is timed before and after (`bench_timing::ReferenceWorkload`), so figures
+//! from different days compare as multiples of it.
 //! tract runs single-threaded; onnxruntime is given `--ort-threads` (default 1) so the
 //! ratio compares like with like.
 
@@ -26,7 +28,7 @@ use untangle::perception::{
     Perceive, PerceptionConfig, Tensor, TractModel, contour, hulk, loki,
 };
 
-use super::bench_timing::{Stat, ort_time, stats, time};
+use super::bench_timing::{ReferenceWorkload, Stat, ort_time, stats, time};
 
 #[derive(Args, Debug)]
 pub struct BenchPerceptionArgs {
@@ -66,6 +68,11 @@ struct BenchJson {
     decision_ms_median: f64,
     /// The same with LOKI on all 4 HULK keypoints.
     decision_4_keypoints_ms_median: f64,
+    /// The fixed reference workload's fastest run before the models and after the
+    /// decisions (`bench_timing::ReferenceWorkload`): figures of different days compare
+    /// only as multiples of it.
+    reference_before_ms_min: f64,
+    reference_after_ms_min: f64,
     models: Vec<ModelJson>,
 }
 
@@ -136,6 +143,10 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     let models = ModelConfig::default().with_dir(&args.models);
     let frame = bench_frame();
     let cfg = PerceptionConfig::default();
+    // The machine's speed now, in a unit that does not depend on the models (and again
+    // at the end: a change between the two says the machine's load changed mid-run).
+    let mut reference = ReferenceWorkload::new();
+    let (reference_before, _) = reference.time(args.iters)?;
 
     // Per model, raw inference on zero inputs.
     let frame_shape = |_: Batch| vec![vec![1, 3, 480, 640]];
@@ -248,10 +259,14 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     // Medians per stage (the warm-up runs included).
     let stages = stage_ms.map(|v| stats(v).median);
 
+    let (reference_after, _) = reference.time(args.iters)?;
+
     if args.json {
         let out = BenchJson {
             decision_ms_median: decision.median,
             decision_4_keypoints_ms_median: decision4.median,
+            reference_before_ms_min: reference_before.min,
+            reference_after_ms_min: reference_after.min,
             models: rows
                 .iter()
                 .map(|(m, o)| ModelJson {
@@ -328,6 +343,14 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     println!(
         "decision with LOKI on all 4 keypoints: median {:.2} ms, p90 {:.2} ms",
         decision4.median, decision4.p90
+    );
+    let fastest = reference_before.min.min(reference_after.min);
+    println!(
+        "machine reference (192^3 f32 product in Rust), fastest run: {:.2} ms before the models, \
+         {:.2} ms after; decision median = {:.1} x reference",
+        reference_before.min,
+        reference_after.min,
+        decision.median / fastest
     );
     Ok(ExitCode::SUCCESS)
 }

@@ -120,3 +120,81 @@ pub(super) fn ort_time(
         cpu: v["cpu_ms_mean"].as_f64(),
     }))
 }
+
+/// Side of the square product in [`ReferenceWorkload`].
+const REFERENCE_N: usize = 192;
+
+/// A fixed CPU workload timed in the same command as the models: a 192³ f32 matrix
+/// product in plain Rust (7.1 M multiply-adds, independent of tract and onnxruntime).
+/// Latency figures from different days, or machines, compare only through it: this
+/// host's speed has varied 3-7x between sessions with the same binary and models. The
+/// buffers are allocated once, so every timing runs on the same memory.
+pub(super) struct ReferenceWorkload {
+    a: Vec<f32>,
+    b: Vec<f32>,
+    c: Vec<f32>,
+}
+
+impl ReferenceWorkload {
+    pub(super) fn new() -> Self {
+        let n = REFERENCE_N;
+        // Small integers, so every partial sum is exact in f32 and the sum is known.
+        Self {
+            a: (0..n * n).map(|i| (i % 7) as f32).collect(),
+            b: (0..n * n).map(|i| (i % 5) as f32).collect(),
+            c: vec![0.0; n * n],
+        }
+    }
+
+    /// Times the product ([`time`]'s warm-up and pauses); returns the timing and the
+    /// product's sum (a check that the work was done).
+    pub(super) fn time(&mut self, iters: usize) -> anyhow::Result<(Stat, f64)> {
+        let Self { a, b, c } = self;
+        let stat = time(iters, || {
+            c.fill(0.0);
+            matmul(
+                std::hint::black_box(a),
+                std::hint::black_box(b),
+                c,
+                REFERENCE_N,
+            );
+            std::hint::black_box(&c);
+            Ok(())
+        })?;
+        Ok((stat, c.iter().map(|&v| f64::from(v)).sum()))
+    }
+}
+
+/// c += a · b for n × n row-major matrices (i-k-j order: the inner loop vectorises).
+fn matmul(a: &[f32], b: &[f32], c: &mut [f32], n: usize) {
+    for i in 0..n {
+        let row = &mut c[i * n..(i + 1) * n];
+        for k in 0..n {
+            let aik = a[i * n + k];
+            for (cij, &bkj) in row.iter_mut().zip(&b[k * n..(k + 1) * n]) {
+                *cij += aik * bkj;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reference_workload_computes_the_whole_product() {
+        let (stat, sum) = ReferenceWorkload::new().time(1).unwrap();
+        // Σ_ij Σ_k a_ik b_kj = Σ_k (column sum k of a) (row sum k of b).
+        let n = REFERENCE_N;
+        let expected: f64 = (0..n)
+            .map(|k| {
+                let col_a: f64 = (0..n).map(|i| ((i * n + k) % 7) as f64).sum();
+                let row_b: f64 = (0..n).map(|j| ((k * n + j) % 5) as f64).sum();
+                col_a * row_b
+            })
+            .sum();
+        assert_eq!(sum, expected);
+        assert!(stat.min > 0.0 && stat.min <= stat.median);
+    }
+}

@@ -5,7 +5,7 @@ use std::path::Path;
 
 use tract_onnx::prelude::*;
 
-use super::{Inference, InferenceError, TractModel, corrupt, fmt_dims};
+use super::{Inference, InferenceError, TractModel, avx_state, corrupt, fmt_dims};
 use crate::perception::inference::{Batch, Tensor};
 impl Inference for TractModel {
     fn origin(&self) -> &Path {
@@ -26,7 +26,16 @@ impl Inference for TractModel {
 
     fn run(&mut self, inputs: &[Tensor]) -> Result<Vec<Tensor>, InferenceError> {
         let values = self.tract_inputs(inputs)?;
-        let outputs = self.state.run(values).map_err(|e| InferenceError::Run {
+        // Node by node, with the vector registers cleared after each: between nodes tract
+        // runs its own Rust, and after the last one ours (see `avx_state`).
+        let outputs = self
+            .state
+            .run_plan_with_eval(values, |ctx, state, node, input| {
+                let out = tract_onnx::tract_core::plan::eval(ctx, state, node, input);
+                avx_state::clear_upper_vector_state();
+                out
+            });
+        let outputs = outputs.map_err(|e| InferenceError::Run {
             path: self.path.clone(),
             reason: format!("{e:#}"),
         })?;
@@ -147,6 +156,7 @@ impl TractModel {
                 .run_plan_with_eval(values, |ctx, state, node, input| {
                     let t0 = std::time::Instant::now();
                     let out = tract_onnx::tract_core::plan::eval(ctx, state, node, input);
+                    avx_state::clear_upper_vector_state();
                     samples[node.id].push(t0.elapsed().as_secs_f64() * 1e3);
                     out
                 })
