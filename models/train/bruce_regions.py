@@ -14,7 +14,7 @@ reconstruction does not close within `TOL_PX` is reported, not guessed.
 """
 import numpy as np
 
-SEGMENT_M = 0.0015  # the cable's rest segment (CableParams: 0.15 m, 101 nodes)
+SEGMENT_M = 0.0015  # the rest segment, 1.5 mm in every tier (longer cables have more nodes)
 OFFSETS_M = (0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020)  # oracle.rs OFFSETS
 OFFSETS = tuple(o / SEGMENT_M for o in OFFSETS_M)  # in segments
 SKIP = 5.0  # segments within which a strand is the point's own (2r / l0 = 3.3, rounded up)

@@ -16,6 +16,7 @@ import json
 import numpy as np
 import torch
 
+import bruce_regions
 import common
 import hulk
 
@@ -43,12 +44,45 @@ def by_kind(loaded):
             yield k, ([r[i] for i in idx], xs[t], p[t], h[t])
 
 
+TRACE_BINS = ((0, 20), (20, 40), (40, 10**6))
+
+
+def by_trace(rows, pred, has_oracle):
+    """Per kind of state: the pull grasp rate (`bruce_regions`) by how far along the cable,
+    in segments from the right endpoint, BRUCE's crossing lies (the trace HULK must
+    follow), with the median of that distance."""
+    found = {}
+    for i, r in enumerate(rows):
+        reg = bruce_regions.regions(r) if has_oracle[i] else None
+        if reg is None:
+            continue
+        poly = np.asarray(r["polyline"])
+        last = len(poly) - 1
+        right_is_first = poly[last][0] < poly[0][0]
+        along = reg["under_at"] if right_is_first else last - reg["under_at"]
+        grasp = bruce_regions.grasp_check(r, reg, "pull", pred[i, 2])[1]
+        found.setdefault(kind(r), []).append((along, grasp))
+    out = {}
+    for k, v in found.items():
+        t = np.array([a for a, _ in v])
+        g = np.array([b for _, b in v])
+        out[k] = {"states": len(v), "median_segments": float(np.median(t))}
+        for lo, hi in TRACE_BINS:
+            m = (t >= lo) & (t < hi)
+            name = f"{lo}-{hi}" if hi < 10**6 else f"{lo}+"
+            out[k][name] = {"states": int(m.sum()),
+                            "pull_grasps": float(g[m].mean()) if m.any() else None}
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", nargs="+", required=True, help="exported HULKs (.onnx)")
     ap.add_argument("--data", nargs="+", required=True, help="held-out dataset dirs")
     ap.add_argument("--arch", choices=sorted(hulk.ARCHS), default="u3p2")
     ap.add_argument("--by-kind", action="store_true", help="also split each set by kind of state")
+    ap.add_argument("--by-trace", action="store_true",
+                    help="also the pull grasp rate by how far along the cable the crossing is")
     args = ap.parse_args()
     common.setup(0, 2)
     make_net, pool = hulk.ARCHS[args.arch]
@@ -67,6 +101,8 @@ def main():
         for d, (r, xs, p, h) in sets:
             res[d] = hulk.evaluate(net, xs.float(), p, h, r)[0]
         res["all"], pred = hulk.evaluate(net, x.float(), pts, ho, rows)
+        if args.by_trace:
+            res["pull_grasp_by_trace"] = by_trace(rows, pred, ho.numpy())
         out[path] = res
         errs.append(errors(pred, pts, ho))
     if len(args.models) == 2:
