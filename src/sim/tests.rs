@@ -343,15 +343,29 @@ fn a_trial_runs_in_real_time_over_udp_loopback() {
         "real seconds: {}",
         out.report.sim_seconds
     );
-    // The servo ran on its own thread at its rate, the whole time, over real sockets.
+    // The servo ran on its own thread at its rate, the whole time, over real sockets: it
+    // kept its schedule (every period either ticked or was counted as an overrun, which
+    // `dvrk::runner` skips to stay drift-free), and ticked in most periods. How many it
+    // misses is the host's real-time quality, which `untangle bench servo` measures: on
+    // this 2-core VM, in a slow spell with nothing else running (2026-12-17), 15-30 % of
+    // the periods were overruns, on an unchanged tree too, and ticks + overruns were
+    // 12059-12313 against 12011-12091 periods.
     let expected = out.report.sim_seconds * rt.servo_rate_hz;
+    let periods = (rt.servo_ticks + rt.servo_overruns) as f64;
     assert!(
-        rt.servo_ticks as f64 > 0.9 * expected,
-        "{} ticks",
+        (periods - expected).abs() < 0.05 * expected,
+        "{} ticks + {} overruns in {expected:.0} periods",
+        rt.servo_ticks,
+        rt.servo_overruns
+    );
+    assert!(
+        rt.servo_ticks as f64 > 0.5 * expected,
+        "{} ticks in {expected:.0} periods",
         rt.servo_ticks
     );
     for l in &rt.links {
-        assert!(l.host.sent as f64 > 0.8 * expected, "{l:?}");
+        // One setpoint datagram per tick.
+        assert!(l.host.sent as f64 > 0.9 * rt.servo_ticks as f64, "{l:?}");
         // UDP may drop: when the HIL thread stalls (206 ms once, on a loaded 2-core
         // machine) its socket's receive buffer overflows. The stream is idempotent
         // setpoints, so a few lost ones are harmless; most must arrive.
