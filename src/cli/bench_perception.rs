@@ -146,7 +146,7 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     // The machine's speed now, in a unit that does not depend on the models (and again
     // at the end: a change between the two says the machine's load changed mid-run).
     let mut reference = ReferenceWorkload::new();
-    let (reference_before, _) = reference.time(args.iters)?;
+    let reference_before = reference.time(args.iters)?;
 
     // Per model, raw inference on zero inputs.
     let frame_shape = |_: Batch| vec![vec![1, 3, 480, 640]];
@@ -259,7 +259,7 @@ pub fn run(args: BenchPerceptionArgs) -> anyhow::Result<ExitCode> {
     // Medians per stage (the warm-up runs included).
     let stages = stage_ms.map(|v| stats(v).median);
 
-    let (reference_after, _) = reference.time(args.iters)?;
+    let reference_after = reference.time(args.iters)?;
 
     if args.json {
         let out = BenchJson {

@@ -146,11 +146,10 @@ impl ReferenceWorkload {
         }
     }
 
-    /// Times the product ([`time`]'s warm-up and pauses); returns the timing and the
-    /// product's sum (a check that the work was done).
-    pub(super) fn time(&mut self, iters: usize) -> anyhow::Result<(Stat, f64)> {
+    /// Times the product ([`time`]'s warm-up and pauses).
+    pub(super) fn time(&mut self, iters: usize) -> anyhow::Result<Stat> {
         let Self { a, b, c } = self;
-        let stat = time(iters, || {
+        time(iters, || {
             c.fill(0.0);
             matmul(
                 std::hint::black_box(a),
@@ -160,8 +159,13 @@ impl ReferenceWorkload {
             );
             std::hint::black_box(&c);
             Ok(())
-        })?;
-        Ok((stat, c.iter().map(|&v| f64::from(v)).sum()))
+        })
+    }
+
+    /// The last product's sum (a check that the work was done).
+    #[cfg(test)]
+    fn product_sum(&self) -> f64 {
+        self.c.iter().map(|&v| f64::from(v)).sum()
     }
 }
 
@@ -184,7 +188,9 @@ mod tests {
 
     #[test]
     fn reference_workload_computes_the_whole_product() {
-        let (stat, sum) = ReferenceWorkload::new().time(1).unwrap();
+        let mut work = ReferenceWorkload::new();
+        let stat = work.time(1).unwrap();
+        let sum = work.product_sum();
         // Σ_ij Σ_k a_ik b_kj = Σ_k (column sum k of a) (row sum k of b).
         let n = REFERENCE_N;
         let expected: f64 = (0..n)

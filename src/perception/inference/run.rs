@@ -4,6 +4,8 @@
 use std::path::Path;
 
 use tract_onnx::prelude::*;
+use tract_onnx::tract_core::ops::OpState;
+use tract_onnx::tract_core::plan::EvalContext;
 
 use super::{Inference, InferenceError, TractModel, avx_state, corrupt, fmt_dims};
 use crate::perception::inference::{Batch, Tensor};
@@ -26,19 +28,13 @@ impl Inference for TractModel {
 
     fn run(&mut self, inputs: &[Tensor]) -> Result<Vec<Tensor>, InferenceError> {
         let values = self.tract_inputs(inputs)?;
-        // Node by node, with the vector registers cleared after each: between nodes tract
-        // runs its own Rust, and after the last one ours (see `avx_state`).
         let outputs = self
             .state
-            .run_plan_with_eval(values, |ctx, state, node, input| {
-                let out = tract_onnx::tract_core::plan::eval(ctx, state, node, input);
-                avx_state::clear_upper_vector_state();
-                out
-            });
-        let outputs = outputs.map_err(|e| InferenceError::Run {
-            path: self.path.clone(),
-            reason: format!("{e:#}"),
-        })?;
+            .run_plan_with_eval(values, eval_node)
+            .map_err(|e| InferenceError::Run {
+                path: self.path.clone(),
+                reason: format!("{e:#}"),
+            })?;
         let mut out = Vec::with_capacity(outputs.len());
         for (index, value) in outputs.into_iter().enumerate() {
             let view = value
@@ -63,6 +59,20 @@ impl Inference for TractModel {
         }
         Ok(out)
     }
+}
+
+/// One node of the plan, as tract's own `SimpleState::run` evaluates it, then the vector
+/// registers cleared: between nodes tract runs its own Rust, and after the last one ours
+/// (see `avx_state`).
+fn eval_node(
+    ctx: &EvalContext,
+    state: Option<&mut (dyn OpState + 'static)>,
+    node: &TypedNode,
+    input: TVec<TValue>,
+) -> TractResult<TVec<TValue>> {
+    let out = tract_onnx::tract_core::plan::eval(ctx, state, node, input);
+    avx_state::clear_upper_vector_state();
+    out
 }
 
 /// Time spent in one node of a loaded model's plan, for `untangle bench perception
@@ -155,8 +165,7 @@ impl TractModel {
             self.state
                 .run_plan_with_eval(values, |ctx, state, node, input| {
                     let t0 = std::time::Instant::now();
-                    let out = tract_onnx::tract_core::plan::eval(ctx, state, node, input);
-                    avx_state::clear_upper_vector_state();
+                    let out = eval_node(ctx, state, node, input);
                     samples[node.id].push(t0.elapsed().as_secs_f64() * 1e3);
                     out
                 })
