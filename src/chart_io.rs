@@ -104,8 +104,14 @@ impl From<ObservationJson> for Observation {
     }
 }
 
-/// Parses one JSON line into an observation.
+/// Parses one JSON line into an observation. Only an object is one: serde would read a
+/// struct from an array too (`[true]` as `untangled`), which the contract does not allow.
 pub fn parse_observation(line: &str) -> Result<Observation, serde_json::Error> {
+    if !line.trim_start().starts_with('{') {
+        return Err(serde::de::Error::custom(
+            "an observation is one JSON object, e.g. {\"untangled\":true}",
+        ));
+    }
     serde_json::from_str::<ObservationJson>(line).map(Observation::from)
 }
 
@@ -201,6 +207,10 @@ mod tests {
         assert!(parse_observation(r#"{"wedged":"middle"}"#).is_err());
         assert!(parse_observation(r#"{"untangled":"yes"}"#).is_err());
         assert!(parse_observation("not json").is_err());
+        // Arrays deserialize into structs by position; the contract is objects only.
+        assert!(parse_observation("[true]").is_err());
+        assert!(parse_observation(r#"[false,false,false,"left"]"#).is_err());
+        assert!(parse_observation(" {}").is_ok());
     }
 
     #[test]

@@ -28,6 +28,9 @@ use untangle_hil::robot::config::StreamerConfig;
 use untangle_hil::robot::link::pipe;
 use untangle_hil::robot::server::{self, ArmServer, ServerOptions};
 
+/// The longest run `--seconds` and `--baseline-seconds` take (a day).
+const MAX_SECONDS: f64 = 86_400.0;
+
 #[derive(Args, Debug)]
 pub struct BenchServoArgs {
     /// How long to run the loop.
@@ -125,8 +128,12 @@ fn square(from: &Setpoint, side: usize) -> Trajectory {
 }
 
 pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
-    if !(args.seconds.is_finite() && args.seconds > 0.0) {
-        bail!("--seconds must be positive");
+    // A day at most: longer is a typo, and a huge value would overflow the timers.
+    if !(args.seconds > 0.0 && args.seconds <= MAX_SECONDS) {
+        bail!(
+            "--seconds {} must be positive and at most {MAX_SECONDS}",
+            args.seconds
+        );
     }
     if !alloc_count::is_counting() {
         bail!("the counting allocator is not installed: allocations per tick cannot be measured");
@@ -141,8 +148,10 @@ pub fn run(args: BenchServoArgs) -> Result<ExitCode> {
     };
     config.validate()?;
     let floor_seconds = args.baseline_seconds.unwrap_or(args.seconds.min(10.0));
-    if !(floor_seconds.is_finite() && floor_seconds >= 0.0) {
-        bail!("--baseline-seconds must be zero or positive");
+    if !(0.0..=MAX_SECONDS).contains(&floor_seconds) {
+        bail!(
+            "--baseline-seconds {floor_seconds} must be zero or positive and at most {MAX_SECONDS}"
+        );
     }
     let new_clock = || match args.spin_us {
         Some(us) => MonotonicClock::with_spin(Duration::from_micros(us)),

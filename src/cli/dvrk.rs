@@ -65,8 +65,13 @@ impl Seen {
 }
 
 fn status(args: StatusArgs) -> Result<ExitCode> {
-    if !(args.timeout.is_finite() && args.timeout > 0.0) {
-        bail!("--timeout must be a positive number of seconds");
+    // An hour at most: a bring-up check that waits longer is a typo, and a huge value
+    // would overflow the deadline.
+    if !(args.timeout > 0.0 && args.timeout <= 3600.0) {
+        bail!(
+            "--timeout {} must be a positive number of seconds, at most 3600",
+            args.timeout
+        );
     }
     let socket = UdpSocket::bind(args.listen).map_err(|e| {
         anyhow::anyhow!(
@@ -104,6 +109,12 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
             continue; // one arm at a time: the first sender wins
         }
         match codec::decode_state(&buf[..n]) {
+            Ok(s) if !s.carries_state() => {
+                seen.undecodable += 1;
+                seen.last_error = Some(format!(
+                    "an object with none of measured_cp, measured_js, jaw/measured_js, operating_state (from {from})"
+                ));
+            }
             Ok(s) => {
                 seen.source = Some(from);
                 seen.decoded += 1;

@@ -39,7 +39,11 @@ pub struct PerceiveArgs {
 
 fn parse_px(s: &str) -> Result<Px, String> {
     let (x, y) = s.split_once(',').ok_or("expected X,Y")?;
-    let f = |v: &str| v.trim().parse::<f64>().map_err(|e| format!("{v}: {e}"));
+    let f = |v: &str| match v.trim().parse::<f64>() {
+        Ok(c) if c.is_finite() => Ok(c),
+        Ok(_) => Err(format!("{v}: a pixel coordinate must be finite")),
+        Err(e) => Err(format!("{v}: {e}")),
+    };
     Ok(Px::new(f(x)?, f(y)?))
 }
 

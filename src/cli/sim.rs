@@ -78,8 +78,8 @@ pub struct SimArgs {
     /// single trial, none otherwise).
     #[arg(long)]
     frames: Option<PathBuf>,
-    /// The action cap (the paper has none; Algorithm 1 ends on Eq. 4).
-    #[arg(long, default_value_t = 40)]
+    /// The action cap, at least 1 (the paper has none; Algorithm 1 ends on Eq. 4).
+    #[arg(long, default_value_t = 40, value_parser = clap::value_parser!(u32).range(1..))]
     max_actions: u32,
     /// Models directory (learned perception).
     #[arg(long, default_value = "models")]
@@ -222,8 +222,12 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
     if args.trials == 0 {
         bail!("--trials must be at least 1");
     }
-    if !(args.oracle_noise.is_finite() && args.oracle_noise >= 0.0) {
-        bail!("--oracle-noise must be a non-negative number of pixels");
+    // The frame's diagonal (800 px) bounds any noise that still means a keypoint.
+    if !(0.0..=800.0).contains(&args.oracle_noise) {
+        bail!(
+            "--oracle-noise {} must be a number of pixels from 0 to 800",
+            args.oracle_noise
+        );
     }
     let tiers: Vec<u8> = match (args.tier, args.all) {
         (Some(t), _) => vec![t],

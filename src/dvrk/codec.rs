@@ -127,6 +127,17 @@ pub struct StateDatagram {
     pub seq: Option<u64>,
 }
 
+impl StateDatagram {
+    /// Whether it carries any arm state (an object with none of the read commands, e.g.
+    /// `{}`, decodes but says nothing about an arm).
+    pub fn carries_state(&self) -> bool {
+        self.measured_cp.is_some()
+            || self.measured_js.is_some()
+            || self.jaw_measured_js.is_some()
+            || self.operating_state.is_some()
+    }
+}
+
 /// `{"Goal": ...}` of the `*Set` types.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Goal<T> {
@@ -226,6 +237,17 @@ mod tests {
         let va: Value = serde_json::from_slice(a).unwrap();
         let vb: Value = serde_json::from_str(b).unwrap();
         assert_eq!(va, vb);
+    }
+
+    #[test]
+    fn only_objects_with_a_read_command_carry_arm_state() {
+        assert!(decode_state(STATE.as_bytes()).unwrap().carries_state());
+        for empty in ["{}", r#"{"hello":"world"}"#, r#"{"seq":7}"#] {
+            assert!(
+                !decode_state(empty.as_bytes()).unwrap().carries_state(),
+                "{empty}"
+            );
+        }
     }
 
     #[test]

@@ -233,6 +233,16 @@ pub fn parse_points_csv(
             Err(_) if out.is_empty() && f[1].eq_ignore_ascii_case("u") => continue, // header
             Err(e) => return Err(bad(format!("not a number: {e}"))),
         };
+        if f[0].is_empty() {
+            return Err(bad("no arm name".into()));
+        }
+        // Far beyond any camera or arm: a typo, and squares of such values overflow the fit.
+        if nums[..2].iter().any(|v| v.abs() > 1e5) || nums[2..].iter().any(|v| v.abs() > 100.0) {
+            return Err(bad(format!(
+                "out of range: pixels must be within ±1e5, base coordinates within ±100 m ({})",
+                f[1..].join(",")
+            )));
+        }
         out.entry(f[0].to_string())
             .or_default()
             .push(Correspondence {
@@ -332,6 +342,13 @@ mod tests {
         assert!(e.to_string().contains("pts.csv, line 2"), "{e}");
         let e = parse_points_csv("PSM1,1,2,3,4,x\n", "pts.csv").unwrap_err();
         assert!(e.to_string().contains("line 1"), "{e}");
+        let e = parse_points_csv(",1,2,0.1,0.2,0.3\n", "pts.csv").unwrap_err();
+        assert!(e.to_string().contains("no arm name"), "{e}");
+        let e = parse_points_csv("PSM1,1e308,2,0.1,0.2,0.3\n", "pts.csv").unwrap_err();
+        assert!(
+            e.to_string().contains("line 1") && e.to_string().contains("range"),
+            "{e}"
+        );
         let ok = parse_points_csv("arm,u,v,x,y,z\n# c\nPSM1,1,2,0.1,0.2,0.3\n", "p").unwrap();
         assert_eq!(ok["PSM1"].len(), 1);
         assert!(Calibration::from_toml("arms = 3", "c.toml").is_err());

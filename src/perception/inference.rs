@@ -133,12 +133,12 @@ impl TractModel {
         let lift_pool = options.lift_pool;
         let onnx = tract_onnx::onnx();
         // Only an image input of rank 4 with fixed H and W is pooled here.
-        let image_like = matches!(spec.inputs.as_slice(), [d] if d.len() == 4
-            && matches!(d[2..], [Dim::Fixed(_), Dim::Fixed(_)]));
-        let pool = if lift_pool && image_like {
-            super::rewrite::lift_input_pool(&mut proto)
-        } else {
-            None
+        let pool = match spec.inputs.as_slice() {
+            [d] if lift_pool && d.len() == 4 => match d[2..] {
+                [Dim::Fixed(h), Dim::Fixed(w)] => super::rewrite::lift_input_pool(&mut proto, h, w),
+                _ => None,
+            },
+            _ => None,
         };
         if options.graph_rewrites {
             super::rewrite::convs_as_taps(&mut proto);

@@ -75,8 +75,10 @@ fn liftable_pool(node: &NodeProto) -> Option<usize> {
 }
 
 /// Lifts a leading `AveragePool` (see the module documentation) out of a one-input
-/// model; returns its k, or `None` (and leaves the model as it was).
-pub fn lift_input_pool(proto: &mut ModelProto) -> Option<usize> {
+/// model whose input planes are `h` × `w`; returns its k, or `None` (and leaves the model
+/// as it was). A k that does not divide both sides is left in the graph: the runtime's
+/// pooling takes whole k×k blocks, and tract then reports the shape the file gets wrong.
+pub fn lift_input_pool(proto: &mut ModelProto, h: usize, w: usize) -> Option<usize> {
     let graph = proto.graph.as_mut()?;
     let [input] = data_inputs(graph).try_into().ok()?;
     let consumers: Vec<usize> = graph
@@ -89,7 +91,8 @@ pub fn lift_input_pool(proto: &mut ModelProto) -> Option<usize> {
     let &[at] = consumers.as_slice() else {
         return None;
     };
-    let k = liftable_pool(&graph.node[at])?;
+    let k = liftable_pool(&graph.node[at])
+        .filter(|&k| h.is_multiple_of(k) && w.is_multiple_of(k) && k <= h.min(w))?;
     let pooled = graph.node[at].output[0].clone();
     if graph.output.iter().any(|o| o.name == pooled) {
         return None;

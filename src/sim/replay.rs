@@ -17,9 +17,11 @@ use untangle_statechart::{Chart, Fault, Halt, Observation, PaperPolicy, Policy, 
 use super::oracle::Truth;
 use super::perceive::{Eyes, SourceSpec};
 use super::run::{
-    REFERENCE_FRAME_ID, TOPIC_CABLE, TOPIC_DECISION, TOPIC_TRANSITION, TOPIC_TRIAL, transition_json,
+    REFERENCE_FRAME_ID, TOPIC_CABLE, TOPIC_DECISION, TOPIC_TRANSITION, TOPIC_TRIAL, TOPIC_VERDICT,
+    transition_json,
 };
 use super::setup::Setup;
+use crate::perception::check_frame;
 use crate::planner;
 use crate::record::{IMAGE_TOPIC, RecordError, read};
 
@@ -111,6 +113,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 let decoded = image::load_from_memory(&img.data)
                     .map_err(|e| bad(format!("frame {}: {e}", m.sequence)))?
                     .to_rgb8();
+                check_frame(&decoded).map_err(|e| bad(format!("frame {}: {e}", m.sequence)))?;
                 if img.frame_id == REFERENCE_FRAME_ID {
                     // I_ref, as the trial set it (learned SPiDERMan).
                     eyes.set_reference(&decoded)
@@ -120,26 +123,19 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                 }
             }
             TOPIC_CABLE => {
-                let v = json_of(&m.data).ok_or_else(|| bad("bad cable message".into()))?;
-                let pts: Vec<Point3<f64>> = v["points"]
-                    .as_array()
-                    .map(|a| {
-                        a.iter()
-                            .filter_map(|p| {
-                                Some(Point3::new(p[0].as_f64()?, p[1].as_f64()?, p[2].as_f64()?))
-                            })
-                            .collect()
-                    })
-                    .unwrap_or_default();
+                let pts = json_of(&m.data)
+                    .ok_or_else(|| "not JSON".to_string())
+                    .and_then(|v| cable_points(&v))
+                    .map_err(|e| bad(format!("{TOPIC_CABLE} message {}: {e}", m.sequence)))?;
                 // Generated cables keep the default segment length but may be longer
                 // than the default node count (tight knots that do not fit 15 cm).
                 let mut params = WorldParams::default();
                 let seg = params.cable.length / (params.cable.nodes - 1) as f64;
                 params.cable.nodes = pts.len();
                 params.cable.length = seg * pts.len().saturating_sub(1) as f64;
-                truth = World::with_cable(params, &pts)
-                    .ok()
-                    .and_then(|w| Truth::of(&w, &setup.camera));
+                let world = World::with_cable(params, &pts)
+                    .map_err(|e| bad(format!("{TOPIC_CABLE} message {}: {e}", m.sequence)))?;
+                truth = Truth::of(&world, &setup.camera);
             }
             TOPIC_DECISION => {
                 let recorded = json_of(&m.data).ok_or_else(|| bad("bad decision".into()))?;
@@ -218,11 +214,47 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             _ => {}
         }
     }
+    // A log whose decisions were lost would otherwise replay as "all identical".
+    let verdict = messages
+        .iter()
+        .find(|m| m.topic == TOPIC_VERDICT)
+        .and_then(|m| json_of(&m.data));
+    if let Some(made) = verdict.as_ref().and_then(|v| v["decisions"].as_u64())
+        && made != decisions as u64
+    {
+        return Err(bad(format!(
+            "{TOPIC_VERDICT} counts {made} decisions, the log holds {decisions}"
+        )));
+    }
     Ok(ReplayReport {
         decisions,
         transitions,
         divergence: None,
     })
+}
+
+/// The cable's nodes from a `/hil/cable` message: `{"points": [[x, y, z], ...]}` in m,
+/// at least two finite points.
+fn cable_points(v: &Value) -> Result<Vec<Point3<f64>>, String> {
+    let points = v["points"]
+        .as_array()
+        .ok_or("no \"points\" array")?
+        .iter()
+        .enumerate()
+        .map(|(i, p)| match p.as_array().map(|a| a.as_slice()) {
+            Some([x, y, z]) => match (x.as_f64(), y.as_f64(), z.as_f64()) {
+                (Some(x), Some(y), Some(z)) if x.is_finite() && y.is_finite() && z.is_finite() => {
+                    Ok(Point3::new(x, y, z))
+                }
+                _ => Err(format!("point {i} is not three finite numbers")),
+            },
+            _ => Err(format!("point {i} is not [x, y, z]")),
+        })
+        .collect::<Result<Vec<_>, _>>()?;
+    if points.len() < 2 {
+        return Err(format!("{} point(s), a cable needs two", points.len()));
+    }
+    Ok(points)
 }
 
 fn fault_named(s: &str) -> Fault {

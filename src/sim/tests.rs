@@ -125,40 +125,73 @@ fn two_lockstep_runs_of_one_seed_write_identical_logs_and_replay_agrees() {
     assert!(r.transitions >= 1);
 }
 
-#[test]
-fn replay_reports_the_first_divergence_of_a_tampered_log() {
+/// Copies the flight log `from` to `to` without the servo's topics, passing each JSON
+/// message through `edit` (false: leave the message out).
+fn rewrite_log(
+    from: &std::path::Path,
+    to: &std::path::Path,
+    mut edit: impl FnMut(&str, &mut serde_json::Value) -> bool,
+) {
     use crate::record::{Backpressure, Recorder, read};
-    let dir = Scratch::new("tamper");
-    let setup = Setup::hil().unwrap();
-    let a = short_trial(&setup, dir.0.join("a.mcap"));
-    // Rewrite the log with the first decision's grasp moved by 5 px.
-    let tampered = dir.0.join("t.mcap");
-    let rec = Recorder::create(&tampered, 1024, Backpressure::Block).unwrap();
+    let rec = Recorder::create(to, 1024, Backpressure::Block).unwrap();
     let tx = rec.sender();
-    let mut changed = false;
-    for m in read(&a.log).unwrap() {
+    for m in read(from).unwrap() {
         let topic: &'static str = Box::leak(m.topic.clone().into_boxed_str());
         if m.schema == "foxglove.CompressedImage" {
             let img = m.compressed_image().unwrap();
             tx.image(m.log_time, &img.frame_id, img.data);
-        } else if m.topic.starts_with("/dvrk/") {
-            continue;
-        } else {
+        } else if !m.topic.starts_with("/dvrk/") {
             let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
-            if topic == super::run::TOPIC_DECISION && !changed {
-                let x = v["seen"]["grasp_log"][0][1][0].as_f64().unwrap();
-                v["seen"]["grasp_log"][0][1][0] = serde_json::json!(x + 5.0);
-                changed = true;
+            if edit(topic, &mut v) {
+                tx.json(topic, m.log_time, &v);
             }
-            tx.json(topic, m.log_time, &v);
         }
     }
     drop(tx);
     rec.finish().unwrap();
+}
+
+#[test]
+fn replay_reports_the_first_divergence_of_a_tampered_log() {
+    let dir = Scratch::new("tamper");
+    let setup = Setup::hil().unwrap();
+    let a = short_trial(&setup, dir.0.join("a.mcap"));
+    // The first decision's grasp moved by 5 px.
+    let tampered = dir.0.join("t.mcap");
+    let mut changed = false;
+    rewrite_log(&a.log, &tampered, |topic, v| {
+        if topic == super::run::TOPIC_DECISION && !changed {
+            let x = v["seen"]["grasp_log"][0][1][0].as_f64().unwrap();
+            v["seen"]["grasp_log"][0][1][0] = serde_json::json!(x + 5.0);
+            changed = true;
+        }
+        true
+    });
     assert!(changed);
     let r = replay(&tampered).unwrap();
     let d = r.divergence.expect("the tampered decision is caught");
     assert_eq!((d.index, d.topic), (0, super::run::TOPIC_DECISION));
+
+    // Bad input is named, not replayed as a divergence or as "all identical": the
+    // decisions left out (the verdict counts them), or a cable message without points.
+    let cut = dir.0.join("cut.mcap");
+    rewrite_log(&a.log, &cut, |topic, _| {
+        topic != super::run::TOPIC_DECISION && topic != super::run::TOPIC_TRANSITION
+    });
+    let err = replay(&cut).unwrap_err().to_string();
+    assert!(err.contains("counts") && err.contains("decisions"), "{err}");
+    let broken = dir.0.join("cable.mcap");
+    rewrite_log(&a.log, &broken, |topic, v| {
+        if topic == super::run::TOPIC_CABLE {
+            v["points"] = serde_json::json!(5);
+        }
+        true
+    });
+    let err = replay(&broken).unwrap_err().to_string();
+    assert!(
+        err.contains("/hil/cable") && err.contains("points"),
+        "{err}"
+    );
 }
 
 /// Passes datagrams through; PSM1's link counts the commands it sends and raises the stop

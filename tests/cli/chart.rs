@@ -127,6 +127,14 @@ fn a_malformed_line_is_named_after_the_lines_before_it_were_answered() {
     let out = untangle(&["chart", "trace"], "{\"untagled\":true}\n");
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("untagled"));
+    // An array is not an observation, although serde would read one by position.
+    let out = untangle(&["chart", "trace", "--policy", "HL"], "{}\n[true]\n");
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("line 2") && err.contains("JSON object"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -39,7 +39,9 @@ fn float_initializer(graph: &GraphProto, name: &str) -> Option<(Vec<usize>, Vec<
     } else {
         t.float_data.clone()
     };
-    (values.len() == dims.iter().product::<usize>()).then_some((dims, values))
+    // Checked: a crafted file's dims can overflow a product to the empty data's length.
+    let len = dims.iter().try_fold(1usize, |n, &d| n.checked_mul(d))?;
+    (values.len() == len).then_some((dims, values))
 }
 
 fn tensor(name: String, dims: Vec<i64>, data_type: tensor_proto::DataType) -> TensorProto {

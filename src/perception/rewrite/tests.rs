@@ -211,6 +211,63 @@ fn convs_taps_cannot_express_are_left_alone() {
     assert_eq!(proto, before);
 }
 
+/// A crafted file whose weight dims multiply past `usize::MAX` (to the length of its
+/// empty data, in wrapping arithmetic) is not rewritten; loading it is an error, not a
+/// panic.
+#[test]
+fn weight_dims_that_overflow_are_not_taken_for_the_data() {
+    let huge = TensorProto {
+        name: "w".into(),
+        dims: vec![1, 1 << 62, 2, 2],
+        data_type: tensor_proto::DataType::Float as i32,
+        ..TensorProto::default()
+    };
+    let mut proto = model(vec![conv("x", "w", None, "y", vec![])], vec![huge], &["y"]);
+    let before = proto.clone();
+    assert_eq!(convs_as_taps(&mut proto), 0);
+    assert_eq!(proto, before);
+    let spec = InputSpec {
+        inputs: vec![vec![
+            Dim::Fixed(1),
+            Dim::Fixed(4),
+            Dim::Fixed(8),
+            Dim::Fixed(8),
+        ]],
+    };
+    let loaded = TractModel::from_proto(
+        Path::new("overflow.onnx"),
+        proto,
+        &spec,
+        &LoadOptions::default(),
+    );
+    assert!(loaded.is_err());
+}
+
+/// A leading pool is lifted only when its k divides both sides of the input: larger than
+/// the input (k = 256 on 200 × 200) or not dividing it (k = 3), it stays in the graph.
+#[test]
+fn a_pool_that_does_not_tile_the_input_is_not_lifted() {
+    let pool = |k: i64| NodeProto {
+        op_type: "AveragePool".into(),
+        input: vec!["x".into()],
+        output: vec!["y".into()],
+        attribute: vec![ints("kernel_shape", &[k, k]), ints("strides", &[k, k])],
+        ..NodeProto::default()
+    };
+    for (k, lifted) in [(256, None), (3, None), (4, Some(4))] {
+        let mut proto = model(
+            vec![pool(k), conv("y", "w", None, "z", vec![])],
+            vec![weights("w", &[4, 3, 1, 1], 1, true)],
+            &["z"],
+        );
+        assert_eq!(
+            super::lift_input_pool(&mut proto, 200, 200),
+            lifted,
+            "k = {k}"
+        );
+    }
+}
+
 /// `ReduceMax` over H and W runs as a max pool, with identical values.
 #[test]
 fn spatial_max_runs_as_a_max_pool_with_the_same_values() {
