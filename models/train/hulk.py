@@ -57,6 +57,20 @@ class HulkNet(nn.Module):
         return self.head(self.d1(torch.cat([up, e1], 1)))  # logits, 60x80
 
 
+class Residual(nn.Module):
+    """x + conv(relu(conv(x))), then ReLU: a block that adds depth at one scale. Its second
+    conv can start at zero, so a trained net grown by it computes what it did before."""
+
+    def __init__(self, c, dil=1, bn=True):
+        super().__init__()
+        self.a = block(c, c, dil=dil, bn=bn)
+        self.b = nn.Conv2d(c, c, 3, padding=dil, dilation=dil, bias=not bn)
+        self.bn = nn.BatchNorm2d(c) if bn else nn.Identity()
+
+    def forward(self, x):
+        return F.relu(x + self.bn(self.b(self.a(x))))
+
+
 class HulkNet2(nn.Module):
     """The larger HULK (2026-12-15): a U-net over three scales, widths tract runs well
     (multiples of 16, or 24; /work/notes/tract-shapes.md). With `stem` it reads the frame
@@ -66,9 +80,10 @@ class HulkNet2(nn.Module):
     (d 2); 20x15: conv c2->c3 stride 2, dilated convs (d 2, 4), the whole knot's context
     (Sec. IV-B: pull and hold depend on the knot's crossings, not on local appearance);
     back up by nearest x2 + concat + 1x1 + 3x3 at 40x30 and at 80x60, 1x1 -> 4 heatmap
-    logits at 80x60 (stride 8)."""
+    logits at 80x60 (stride 8). `res` residual blocks (dilations 1, 2, ...) deepen the
+    20x15 bottleneck, where the knot's crossings meet."""
 
-    def __init__(self, c0=16, c1=16, c2=64, c3=96, stem=False, bn=True):
+    def __init__(self, c0=16, c1=16, c2=64, c3=96, stem=False, bn=True, res=0):
         super().__init__()
         # Training-only heads (`--aux`): cable, traced stretch, crossings at 80x60 from
         # the decoder, and the same three at 20x15 from the bottleneck. The export runs
@@ -80,7 +95,8 @@ class HulkNet2(nn.Module):
         self.e1 = nn.Sequential(block(cin, c1, 2, bn=bn), block(c1, c1, bn=bn))  # 60x80
         self.e2 = nn.Sequential(block(c1, c2, 2, bn=bn), block(c2, c2, dil=2, bn=bn))  # 30x40
         self.e3 = nn.Sequential(block(c2, c3, 2, bn=bn), block(c3, c3, dil=2, bn=bn),
-                                block(c3, c3, dil=4, bn=bn))  # 15x20
+                                block(c3, c3, dil=4, bn=bn),
+                                *(Residual(c3, dil=1 + i % 2, bn=bn) for i in range(res)))  # 15x20
         self.d2 = nn.Sequential(nn.Conv2d(c3 + c2, c2, 1), nn.ReLU(inplace=True),
                                 block(c2, c2, bn=bn))
         self.d1 = nn.Sequential(nn.Conv2d(c2 + c1, c1, 1), nn.ReLU(inplace=True),
@@ -107,7 +123,9 @@ class HulkNet2(nn.Module):
 # name -> (net, input pooling k); the pooling is the exported graph's AveragePool(k).
 ARCHS = {"small": (lambda bn: HulkNet(bn=bn), 4),
          "u3": (lambda bn: HulkNet2(bn=bn), 4),
-         "u3p2": (lambda bn: HulkNet2(c0=16, c1=24, stem=True, bn=bn), 2)}
+         "u3p2": (lambda bn: HulkNet2(c0=16, c1=24, stem=True, bn=bn), 2),
+         # u3p2 grown by two residual blocks at 20x15 (`--init` from a u3p2 HULK).
+         "u3p2r2": (lambda bn: HulkNet2(c0=16, c1=24, stem=True, bn=bn, res=2), 2)}
 
 
 def set_pool(k):
@@ -117,9 +135,11 @@ def set_pool(k):
 
 
 
-def load_onnx_weights(net, path):
+def load_onnx_weights(net, path, grow=False):
     """Copies an exported HULK's convolutions (BatchNorm folded in) into a bn=False net:
-    the graph's Conv nodes are in the order the net registers its Conv2d modules."""
+    the graph's Conv nodes are in the order the net registers its Conv2d modules. With
+    `grow`, a graph without the net's residual blocks fills the rest of the net, and the
+    blocks start as the identity (first conv small and random, second conv zero)."""
     import onnx
     from onnx import numpy_helper
     g = onnx.load(path).graph
@@ -127,6 +147,15 @@ def load_onnx_weights(net, path):
     convs = [n for n in g.node if n.op_type == "Conv"]
     mods = [m for name, m in net.named_modules()
             if isinstance(m, nn.Conv2d) and not name.startswith("aux")]
+    if grow and len(convs) < len(mods):
+        new = [m for blk in net.modules() if isinstance(blk, Residual)
+               for m in blk.modules() if isinstance(m, nn.Conv2d)]
+        with torch.no_grad():
+            for blk in net.modules():
+                if isinstance(blk, Residual):
+                    blk.b.weight.zero_()
+                    blk.b.bias.zero_()
+        mods = [m for m in mods if all(m is not n for n in new)]
     if len(convs) != len(mods):
         raise SystemExit(f"{path}: {len(convs)} Conv nodes, the net has {len(mods)}")
     with torch.no_grad():
@@ -136,6 +165,18 @@ def load_onnx_weights(net, path):
                 raise SystemExit(f"{path}: {n.name} weight {w.shape}, net {tuple(m.weight.shape)}")
             m.weight.copy_(torch.from_numpy(w))
             m.bias.copy_(torch.from_numpy(b))
+
+
+def arch_of(path):
+    """The `ARCHS` name of an exported HULK: the one with its number of convolutions."""
+    import onnx
+    convs = sum(n.op_type == "Conv" for n in onnx.load(path).graph.node)
+    for name, (make, _) in ARCHS.items():
+        net = make(False)
+        if convs == sum(isinstance(m, nn.Conv2d) for n, m in net.named_modules()
+                        if not n.startswith("aux")):
+            return name
+    raise SystemExit(f"{path}: {convs} Conv nodes, no HULK architecture has that many")
 
 
 class Exported(nn.Module):
@@ -488,7 +529,8 @@ def main():
     ap.add_argument("--batch", type=int, default=16)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--minutes", type=float, default=1e9, help="stop training after this")
-    ap.add_argument("--init", help="start from this exported HULK's weights (folded form)")
+    ap.add_argument("--init", help="start from this exported HULK's weights (folded form);"
+                    " a u3p2 HULK also starts a u3p2r2 (its residual blocks as the identity)")
     ap.add_argument("--resume", help="start from this --ckpt file's weights")
     ap.add_argument("--ckpt", help="save the weights here after every epoch")
     ap.add_argument("--lr", type=float, default=2e-3, help="one-cycle peak learning rate")
@@ -523,7 +565,7 @@ def main():
     print(f"loaded {len(x)} scenes ({int(has_o.sum())} with an oracle move) in {t}", flush=True)
     net = make_net(args.init is None)
     if args.init:
-        load_onnx_weights(net, args.init)
+        load_onnx_weights(net, args.init, grow=True)
     if args.resume:
         net.load_state_dict(torch.load(args.resume))
     opt = torch.optim.AdamW(net.parameters(), lr=args.lr, weight_decay=1e-4)

@@ -79,22 +79,26 @@ def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--models", nargs="+", required=True, help="exported HULKs (.onnx)")
     ap.add_argument("--data", nargs="+", required=True, help="held-out dataset dirs")
-    ap.add_argument("--arch", choices=sorted(hulk.ARCHS), default="u3p2")
+    ap.add_argument("--arch", choices=["auto"] + sorted(hulk.ARCHS), default="auto",
+                    help="auto: each model's, by its number of convolutions")
     ap.add_argument("--by-kind", action="store_true", help="also split each set by kind of state")
     ap.add_argument("--by-trace", action="store_true",
                     help="also the pull grasp rate by how far along the cable the crossing is")
     args = ap.parse_args()
     common.setup(0, 2)
-    make_net, pool = hulk.ARCHS[args.arch]
-    hulk.set_pool(pool)
+    archs = [hulk.arch_of(p) if args.arch == "auto" else args.arch for p in args.models]
+    pools = {hulk.ARCHS[a][1] for a in archs}
+    if len(pools) != 1:
+        raise SystemExit(f"the models pool their input differently ({archs}): one at a time")
+    hulk.set_pool(pools.pop())
     sets = [(d, hulk.load(d)) for d in args.data]
     rows = [r for _, s in sets for r in s[0]]
     x, pts, ho = (torch.cat([s[i] for _, s in sets]) for i in (1, 2, 3))
     if args.by_kind:
         sets += [(f"{d}:{k}", part) for d, s in list(sets) for k, part in by_kind(s)]
     out, errs = {}, []
-    for path in args.models:
-        net = make_net(False)
+    for path, arch in zip(args.models, archs):
+        net = hulk.ARCHS[arch][0](False)
         hulk.load_onnx_weights(net, path)
         net.eval()
         res = {}
