@@ -43,6 +43,10 @@ pub struct PlannerConfig {
     pub pull_px: f64,
     /// Which arm pulls in a Node Deletion (the other holds).
     pub pull_arm: PullArm,
+    /// The longest pull of each endpoint in a Reidemeister move (px), or `None`: the
+    /// paper's, all the way to w_l / w_r. A log without the field was recorded with `None`.
+    #[serde(default)]
+    pub reidemeister_max_px: Option<f64>,
 }
 
 /// The Node Deletion's arm assignment.
@@ -70,7 +74,36 @@ impl Default for PlannerConfig {
             w_r: [520.0, 240.0],
             pull_px: 130.0,
             pull_arm: PullArm::Auto,
+            reidemeister_max_px: None,
         }
+    }
+}
+
+impl PlannerConfig {
+    /// Refuses a configuration no decision can use: a workspace point off the frame, or a
+    /// pull that is not a positive length within it.
+    pub fn validate(&self) -> Result<(), String> {
+        let (w, h) = (
+            f64::from(crate::perception::config::IMAGE_WIDTH),
+            f64::from(crate::perception::config::IMAGE_HEIGHT),
+        );
+        for (name, p) in [("w_l", self.w_l), ("w_c", self.w_c), ("w_r", self.w_r)] {
+            if !((0.0..=w).contains(&p[0]) && (0.0..=h).contains(&p[1])) {
+                return Err(format!(
+                    "{name} ({}, {}) px is off the {w}×{h} frame",
+                    p[0], p[1]
+                ));
+            }
+        }
+        if !(self.pull_px > 0.0 && self.pull_px <= w) {
+            return Err(format!("pull_px {} must be in (0, {w}] px", self.pull_px));
+        }
+        if let Some(most) = self.reidemeister_max_px
+            && !(most > 0.0 && most <= w)
+        {
+            return Err(format!("reidemeister_max_px {most} must be in (0, {w}] px"));
+        }
+        Ok(())
     }
 }
 
@@ -160,18 +193,25 @@ impl PlannerConfig {
         finite("the left endpoint", &left)?;
         finite("the right endpoint", &right)?;
         let (w_l, w_r) = (self.w(self.w_l), self.w(self.w_r));
+        let pull = |to: Px, from: Px| {
+            let d = to - from;
+            match self.reidemeister_max_px {
+                Some(most) if d.norm() > most => d * (most / d.norm()),
+                _ => d,
+            }
+        };
         Ok(Bilateral {
             left: Some(tuple(
                 left.point,
                 left.theta_deg,
-                w_l - left.point,
+                pull(w_l, left.point),
                 0.0,
                 true,
             )),
             right: Some(tuple(
                 right.point,
                 right.theta_deg,
-                w_r - right.point,
+                pull(w_r, right.point),
                 0.0,
                 true,
             )),
@@ -301,6 +341,21 @@ mod tests {
     }
 
     #[test]
+    fn a_config_off_the_frame_is_refused() {
+        assert_eq!(PlannerConfig::default().validate(), Ok(()));
+        let far = PlannerConfig {
+            w_l: [1e308, 240.0],
+            ..PlannerConfig::default()
+        };
+        assert!(far.validate().unwrap_err().contains("w_l"));
+        let nan = PlannerConfig {
+            pull_px: f64::NAN,
+            ..PlannerConfig::default()
+        };
+        assert!(nan.validate().unwrap_err().contains("pull_px"));
+    }
+
+    #[test]
     fn reidemeister_pulls_the_endpoints_to_the_workspace_sides() {
         let p = PlannerConfig::default();
         let b = p
@@ -311,6 +366,22 @@ mod tests {
             b.right,
             Some(t(400.0, 260.0, 120.0, 120.0, -20.0, 0.0, true))
         );
+        // A capped pull keeps the direction to w_l / w_r and shortens it.
+        let capped = PlannerConfig {
+            reidemeister_max_px: Some(50.0),
+            ..p
+        };
+        let b = capped
+            .reidemeister(g(250.0, 200.0, 30.0), g(400.0, 260.0, 120.0))
+            .unwrap();
+        let (l, r) = (b.left.unwrap(), b.right.unwrap());
+        assert!(
+            (l.dx.hypot(l.dy) - 50.0).abs() < 1e-9 && (l.dx * 40.0 + l.dy * 130.0).abs() < 1e-9
+        );
+        assert!(
+            (r.dx.hypot(r.dy) - 50.0).abs() < 1e-9 && (r.dx * 20.0 + r.dy * 120.0).abs() < 1e-9
+        );
+        assert!(l.dx < 0.0 && r.dx > 0.0);
     }
 
     #[test]

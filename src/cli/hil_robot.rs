@@ -35,6 +35,13 @@ pub fn run(args: RobotArgs) -> Result<ExitCode> {
     if !(1.0..=1500.0).contains(&args.state_rate) {
         anyhow::bail!("--state-rate {} is outside 1–1500 Hz", args.state_rate);
     }
+    // The name goes out in every state datagram, and a client's decoder holds 32 bytes.
+    if args.arm.is_empty() || args.arm.len() > 32 {
+        anyhow::bail!(
+            "--arm {:?} must be 1–32 bytes (the datagrams' name field)",
+            args.arm
+        );
+    }
     let config = StreamerConfig::load(&args.config)?;
     let transport = UdpTransport::bind(args.bind, config.destination)
         .with_context(|| format!("cannot bind {}", args.bind))?;

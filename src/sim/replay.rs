@@ -90,6 +90,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     if let Some(p) = trial.get("planner") {
         setup.planner = serde_json::from_value(p.clone())
             .map_err(|e| bad(format!("{TOPIC_TRIAL}: planner: {e}")))?;
+        setup
+            .planner
+            .validate()
+            .map_err(|e| bad(format!("{TOPIC_TRIAL}: planner: {e}")))?;
     }
     let mut eyes = Eyes::new(
         source

@@ -60,7 +60,7 @@ pub enum ErrorKind {
 
 #[derive(Debug, Error)]
 pub enum InferenceError {
-    #[error("model file {path} not found")]
+    #[error("model file {path} not found (or not a file)")]
     Missing { path: PathBuf },
     #[error("model file {path} could not be loaded: {reason}")]
     Corrupt { path: PathBuf, reason: String },
