@@ -102,6 +102,10 @@ pub struct SimArgs {
     /// left arm).
     #[arg(long, value_enum, default_value_t = PullArmMode::Auto)]
     pull_arm: PullArmMode,
+    /// Pull each endpoint at most this far (px) towards w_l / w_r in a Reidemeister move;
+    /// by default the paper's, all the way (docs/closed-loop.md has both measured).
+    #[arg(long)]
+    reidemeister_max_px: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -257,6 +261,11 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         PullArmMode::Left => PullArm::Left,
         PullArmMode::Auto => PullArm::Auto,
     };
+    setup.planner.reidemeister_max_px = args.reidemeister_max_px;
+    setup
+        .planner
+        .validate()
+        .map_err(|e| anyhow::anyhow!("--reidemeister-max-px: {e}"))?;
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create --out {}", args.out.display()))?;
     let total = tiers.len() * policies.len() * args.trials as usize;

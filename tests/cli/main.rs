@@ -6,6 +6,7 @@ mod bench;
 mod chart;
 mod dataset;
 mod perceive;
+mod sim;
 
 use std::process::{Command, Output};
 
