@@ -1,0 +1,139 @@
+#!/usr/bin/env python3
+"""What the closed loop's flight logs say about its failures (docs/closed-loop.md).
+
+Reads the MCAP logs `untangle sim --out DIR` writes (one per trial; pass each run's
+directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
+
+- `kinds`: failures by referee kind, a two-strand close's jaw role (the decision's tuple
+  with no motion is the hold) and the decision it ended at (2 = the first Node Deletion);
+- `span`: the endpoints' distance on the table before and after the first primitive
+  (the Reidemeister move), by outcome;
+- `footprint`: the share of cable pixels (min RGB > 150) inside each Node Deletion jaw's
+  footprint in the decision's frame (±4.45 mm along the closing axis, ±2 mm across, at
+  400 px per 150 mm), for jaws that closed on one strand and for those that closed on two.
+
+    python3 scripts/loop_failures.py kinds|span|footprint DIR...
+
+Needs `mcap`, `numpy` and `Pillow` (pip).
+"""
+import base64
+import collections
+import glob
+import io
+import json
+import math
+import sys
+
+from mcap.reader import make_reader
+
+PX_PER_MM = 400 / 150.0
+
+
+def trials(dirs):
+    """(messages by topic in log order, verdict) per trial log."""
+    for d in dirs:
+        for f in sorted(glob.glob(f"{d}/*.mcap")):
+            topics = collections.defaultdict(list)
+            with open(f, "rb") as fh:
+                for _, ch, msg in make_reader(fh).iter_messages():
+                    if ch.topic.startswith("/dvrk/"):
+                        continue
+                    topics[ch.topic].append(json.loads(msg.data))
+            if topics["/sim/verdict"]:
+                yield f, topics, topics["/sim/verdict"][0]
+
+
+def two_strand_arm(verdict):
+    det = verdict["verdict"]["detail"]
+    if "strands at once" not in det:
+        return None
+    return 0 if "Left jaw" in det else 1
+
+
+def role(decision, arm):
+    if decision["state"] == "Reidemeister":
+        return "endpoint"
+    a = decision["actions"][arm]
+    return "hold" if a[3] == 0 and a[4] == 0 else "pull"
+
+
+def kinds(dirs):
+    c = collections.Counter()
+    for _, t, v in trials(dirs):
+        if v["verdict"]["success"]:
+            c["success"] += 1
+            continue
+        arm = two_strand_arm(v)
+        what = f"two strands, {role(t['/perception/decision'][-1], arm)} jaw" if arm is not None \
+            else v["verdict"]["detail"][:40]
+        c[(v["verdict"]["failure"], what, f"decision {v['decisions']}")] += 1
+    for k, n in sorted(c.items(), key=lambda x: -x[1]):
+        print(n, k)
+
+
+def span(dirs):
+    import statistics as st
+    rows = collections.defaultdict(list)
+    for _, t, v in trials(dirs):
+        cables = t["/hil/cable"]
+        if len(cables) < 2:
+            continue
+        ends = [(c["points"][0][:2], c["points"][-1][:2]) for c in cables[:2]]
+        before, after = (math.dist(a, b) * 1000 for a, b in ends)
+        key = "success" if v["verdict"]["success"] else f"{v['verdict']['failure']} at decision {v['decisions']}"
+        rows[key].append((before, after))
+        rows["all"].append((before, after))
+    for k, r in sorted(rows.items()):
+        print(f"{k:24s} {len(r):4d} trials, endpoints apart: before {st.median(b for b, _ in r):.0f} mm,"
+              f" after the first primitive {st.median(a for _, a in r):.0f} mm (median)")
+
+
+def footprint_fill(mask, x, y, theta_deg):
+    import numpy as np
+    h, w = mask.shape
+    t = math.radians(theta_deg)
+    a = np.array([math.cos(t), math.sin(t)])
+    b = np.array([-a[1], a[0]])
+    us = np.linspace(-4.45 * PX_PER_MM, 4.45 * PX_PER_MM, 25)
+    vs = np.linspace(-2.0 * PX_PER_MM, 2.0 * PX_PER_MM, 9)
+    pts = np.array([[x, y] + u * a + v * b for u in us for v in vs])
+    xi = np.clip(np.round(pts[:, 0]).astype(int), 0, w - 1)
+    yi = np.clip(np.round(pts[:, 1]).astype(int), 0, h - 1)
+    return float(mask[yi, xi].mean())
+
+
+def footprint(dirs):
+    import numpy as np
+    from PIL import Image
+    out = collections.defaultdict(list)
+    for _, t, v in trials(dirs):
+        frames = [m for m in t["/camera/image"] if m.get("frame_id") != "reference"]
+        decisions = t["/perception/decision"]
+        bad = two_strand_arm(v)
+        # One frame per decision, in order (the log writes the frame, then the decision).
+        for k, (d, fr) in enumerate(zip(decisions, frames)):
+            if d["state"] != "NodeDeletion":
+                continue
+            last = k == len(decisions) - 1
+            if last and not v["verdict"]["success"] and bad is None:
+                continue
+            img = np.asarray(Image.open(io.BytesIO(base64.b64decode(fr["data"]))).convert("RGB"))
+            mask = (img.min(axis=2) > 150).astype(float)
+            for arm in (0, 1):
+                a = d["actions"][arm]
+                if a is None:
+                    continue
+                kind = ("two strands" if arm == bad else "the other jaw") if last and bad is not None \
+                    else "one strand"
+                out[(kind, role(d, arm))].append(footprint_fill(mask, a[0], a[1], a[2]))
+    for k in sorted(out):
+        x = np.array(out[k])
+        q1, q3 = np.percentile(x, [25, 75])
+        print(f"{k[0]:14s} {k[1]:5s} {len(x):4d} jaws: fill median {np.median(x):.2f}"
+              f" (quartiles {q1:.2f}-{q3:.2f}), over 0.75 in {100 * (x > 0.75).mean():.0f} %")
+
+
+if __name__ == "__main__":
+    if len(sys.argv) < 3 or sys.argv[1] not in ("kinds", "span", "footprint"):
+        sys.exit(__doc__)
+    {"kinds": kinds, "span": span, "footprint": footprint}[sys.argv[1]](sys.argv[2:])
