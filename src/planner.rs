@@ -195,10 +195,8 @@ impl PlannerConfig {
         let (w_l, w_r) = (self.w(self.w_l), self.w(self.w_r));
         let pull = |to: Px, from: Px| {
             let d = to - from;
-            match self.reidemeister_max_px {
-                Some(most) if d.norm() > most => d * (most / d.norm()),
-                _ => d,
-            }
+            self.reidemeister_max_px
+                .map_or(d, |most| d.cap_magnitude(most))
         };
         Ok(Bilateral {
             left: Some(tuple(

@@ -148,14 +148,13 @@ def load_onnx_weights(net, path, grow=False):
     mods = [m for name, m in net.named_modules()
             if isinstance(m, nn.Conv2d) and not name.startswith("aux")]
     if grow and len(convs) < len(mods):
-        new = [m for blk in net.modules() if isinstance(blk, Residual)
-               for m in blk.modules() if isinstance(m, nn.Conv2d)]
+        blocks = [b for b in net.modules() if isinstance(b, Residual)]
+        new = {id(m) for b in blocks for m in b.modules() if isinstance(m, nn.Conv2d)}
         with torch.no_grad():
-            for blk in net.modules():
-                if isinstance(blk, Residual):
-                    blk.b.weight.zero_()
-                    blk.b.bias.zero_()
-        mods = [m for m in mods if all(m is not n for n in new)]
+            for b in blocks:
+                b.b.weight.zero_()
+                b.b.bias.zero_()
+        mods = [m for m in mods if id(m) not in new]
     if len(convs) != len(mods):
         raise SystemExit(f"{path}: {len(convs)} Conv nodes, the net has {len(mods)}")
     with torch.no_grad():
