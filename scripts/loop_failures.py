@@ -10,9 +10,18 @@ directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
   (the Reidemeister move), by outcome;
 - `footprint`: the share of cable pixels (min RGB > 150) inside each Node Deletion jaw's
   footprint in the decision's frame (±4.45 mm along the closing axis, ±2 mm across, at
-  400 px per 150 mm), for jaws that closed on one strand and for those that closed on two.
+  400 px per 150 mm), for jaws that closed on one strand and for those that closed on two;
+- `width`: the same jaws' cable run along the closing axis through the grasp point (px;
+  one strand is about 13 px, `src/perception/clearance.rs` calls a run over 18.7 px two
+  strands or a crossing), and the grasps the clearance check moved (`sim
+  --grasp-clearance`) with what their jaws then closed on;
+- `held`: for each jaw that closed on two strands, whether the strands it held were inside
+  its capture box (the HIL gripper's: ±(4.45 + r/4) mm along the closing axis,
+  ±(2 + r/2) mm across) in the decision's frame, from the logged cable (`/hil/cable`,
+  projected with the HIL's default overhead camera). Strands outside it at the frame
+  moved, or the jaw landed elsewhere, between the picture and the close.
 
-    python3 scripts/loop_failures.py kinds|span|footprint DIR...
+    python3 scripts/loop_failures.py kinds|span|footprint|width|held DIR...
 
 Needs `mcap`, `numpy` and `Pillow` (pip).
 """
@@ -133,7 +142,115 @@ def footprint(dirs):
               f" (quartiles {q1:.2f}-{q3:.2f}), over 0.75 in {100 * (x > 0.75).mean():.0f} %")
 
 
+def run_width(mask, x, y, theta_deg, cable_px=5 * PX_PER_MM, widest=2 * 1.4 * 5 * PX_PER_MM):
+    """Length of the cable run along the closing axis nearest (x, y), within half a cable
+    width of it (clearance.rs's `run_through`); 0 when there is none."""
+    h, w = mask.shape
+    t = math.radians(theta_deg)
+    a = (math.cos(t), math.sin(t))
+
+    def on(k):
+        px, py = round(x + a[0] * k), round(y + a[1] * k)
+        return 0 <= px < w and 0 <= py < h and mask[py, px] > 0
+
+    reach = math.ceil(widest)
+    seed = next((k for d in range(math.ceil(cable_px / 2) + 1) for k in (d, -d) if on(k)), None)
+    if seed is None:
+        return 0
+    lo = hi = seed
+    while lo > -reach and on(lo - 1):
+        lo -= 1
+    while hi < reach and on(hi + 1):
+        hi += 1
+    return hi - lo + 1
+
+
+def width(dirs):
+    import numpy as np
+    from PIL import Image
+    out = collections.defaultdict(list)
+    moved = collections.Counter()
+    for _, t, v in trials(dirs):
+        frames = [m for m in t["/camera/image"] if m.get("frame_id") != "reference"]
+        decisions = t["/perception/decision"]
+        bad = two_strand_arm(v)
+        for k, (d, fr) in enumerate(zip(decisions, frames)):
+            if d["state"] != "NodeDeletion":
+                continue
+            last = k == len(decisions) - 1
+            if last and not v["verdict"]["success"] and bad is None:
+                continue
+            img = np.asarray(Image.open(io.BytesIO(base64.b64decode(fr["data"]))).convert("RGB")).astype(int)
+            luma = (img[..., 0] * 4899 + img[..., 1] * 9617 + img[..., 2] * 1868 + 8192) >> 14
+            mask = luma > 105
+            names = [m["grasp"] for m in d["seen"].get("moved", [])]
+            for arm in (0, 1):
+                a = d["actions"][arm]
+                if a is None:
+                    continue
+                kind = ("two strands" if arm == bad else "the other jaw") if last and bad is not None \
+                    else "one strand"
+                out[(kind, role(d, arm))].append(run_width(mask, a[0], a[1], a[2]))
+                if role(d, arm) in names:
+                    moved[(role(d, arm), kind)] += 1
+    for k in sorted(out):
+        x = np.array(out[k])
+        print(f"{k[0]:14s} {k[1]:5s} {len(x):4d} jaws: run width median {np.median(x):.0f} px,"
+              f" over 18.7 px in {100 * (x > 18.7).mean():.0f} %")
+    for k in sorted(moved):
+        print(f"moved by the clearance check: {k[0]} grasp, then closed on {k[1]}: {moved[k]}")
+
+
+def to_pixels(points):
+    """World points (m) to pixels through the HIL's default camera (hil/src/camera.rs:
+    0.40 m above w_c, looking straight down, 0.24 m of table across 640 px)."""
+    import numpy as np
+    p = np.asarray(points, dtype=float)
+    f = 640 * 0.40 / 0.24
+    depth = 0.40 - p[:, 2]
+    return np.stack([f * p[:, 0] / depth + 320, -f * p[:, 1] / depth + 240], axis=1)
+
+
+def held(dirs):
+    import re
+    import numpy as np
+    radius_mm = 2.5
+    u_cap = (4.45 + 0.25 * radius_mm) * PX_PER_MM
+    v_cap = (2.0 + 0.5 * radius_mm) * PX_PER_MM
+    counts = collections.Counter()
+    outside = []
+    for _, t, v in trials(dirs):
+        arm = two_strand_arm(v)
+        if arm is None:
+            continue
+        decisions = t["/perception/decision"]
+        d = decisions[-1]
+        detail = v["verdict"]["detail"]
+        spans = [tuple(map(int, s.split("-"))) for s in re.findall(r"\d+-\d+", detail.split("nodes")[-1])]
+        cable = to_pixels(t["/hil/cable"][len(decisions) - 1]["points"])
+        x, y, theta = d["actions"][arm][:3]
+        th = math.radians(theta)
+        a = np.array([math.cos(th), math.sin(th)])
+        b = np.array([-a[1], a[0]])
+        inside = 0
+        for lo, hi in spans:
+            rel = cable[lo:hi + 1] - np.array([x, y])
+            du = np.maximum(np.abs(rel @ a) - u_cap, 0)
+            dv = np.maximum(np.abs(rel @ b) - v_cap, 0)
+            gap = float(np.hypot(du, dv).min()) / PX_PER_MM
+            inside += gap == 0
+            outside.append(gap)
+        counts[(d["state"], role(d, arm), f"{inside} of {len(spans)} held strands in the box at the frame")] += 1
+    for k, n in sorted(counts.items()):
+        print(n, k)
+    if outside:
+        x = np.array(outside)
+        print(f"{len(x)} held strands: {100 * (x == 0).mean():.0f} % inside the box at the frame;"
+              f" outside it by a median {np.median(x):.1f} mm, over 4 mm in {100 * (x > 4).mean():.0f} %")
+
+
 if __name__ == "__main__":
-    if len(sys.argv) < 3 or sys.argv[1] not in ("kinds", "span", "footprint"):
+    modes = {"kinds": kinds, "span": span, "footprint": footprint, "width": width, "held": held}
+    if len(sys.argv) < 3 or sys.argv[1] not in modes:
         sys.exit(__doc__)
-    {"kinds": kinds, "span": span, "footprint": footprint}[sys.argv[1]](sys.argv[2:])
+    modes[sys.argv[1]](sys.argv[2:])

@@ -15,6 +15,7 @@ use std::process::ExitCode;
 use std::time::Instant;
 use untangle::operator::gate::{Gate, KeyGate, NoGate};
 use untangle::operator::{StopCause, StopFlag};
+use untangle::perception::clearance::ClearanceConfig;
 use untangle::planner::PullArm;
 use untangle::sim::perceive::{Eyes, SourceSpec};
 use untangle::sim::realtime::RealTimeStats;
@@ -106,6 +107,10 @@ pub struct SimArgs {
     /// by default the paper's, all the way (docs/closed-loop.md has both measured).
     #[arg(long)]
     reidemeister_max_px: Option<f64>,
+    /// Learned perception: walk each Node Deletion grasp up to PX along its strand to
+    /// where the jaw is clearest of other strands (`0`: as LOKI gave it).
+    #[arg(long, value_name = "PX", default_value_t = 0.0)]
+    grasp_clearance: f64,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -212,6 +217,10 @@ fn source_spec(args: &SimArgs) -> SourceSpec {
         mode: name(args.perception).into(),
         oracle_noise: args.oracle_noise,
         models: args.models.clone(),
+        clearance: (args.grasp_clearance > 0.0).then(|| ClearanceConfig {
+            reach_px: args.grasp_clearance,
+            ..ClearanceConfig::default()
+        }),
     }
 }
 
@@ -232,6 +241,16 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
             "--oracle-noise {} must be a number of pixels from 0 to 800",
             args.oracle_noise
         );
+    }
+    if !(0.0..=100.0).contains(&args.grasp_clearance) {
+        bail!(
+            "--grasp-clearance {} must be a number of pixels from 0 (off) to 100",
+            args.grasp_clearance
+        );
+    }
+    if let Some(c) = &source_spec(&args).clearance {
+        c.validate()
+            .map_err(|e| anyhow::anyhow!("--grasp-clearance: {e}"))?;
     }
     let tiers: Vec<u8> = match (args.tier, args.all) {
         (Some(t), _) => vec![t],
@@ -300,7 +319,8 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
                         args.models.display()
                     )
                 })?;
-                let mut eyes = Eyes::new(source, setup.contour.clone());
+                let mut eyes = Eyes::new(source, setup.contour.clone())
+                    .with_clearance(spec_of_source.clearance.clone());
                 let trial = Run {
                     setup: &setup,
                     spec,

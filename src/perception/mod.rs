@@ -13,6 +13,7 @@
 //! - [`spiderman`]: d(I1, I2), pairwise or embedding models, the image history.
 //! - [`contour`]: threshold → Suzuki–Abe contours → p̂_c, extremes, Eq. 5, Eq. 6.
 //! - [`grasp`]: the analytic (no-LOKI) grasp angles.
+//! - [`clearance`]: moves a learned grasp along its strand, clear of other strands.
 //! - [`config`]: thresholds, workspace points, model paths (default `models/`).
 //!
 //! The model I/O contract (names, shapes, layout, normalisation) is in
@@ -22,6 +23,7 @@
 //! The rest of the host uses [`Perceive`] and [`spiderman::DensityModel`]: learned
 //! perception ([`LearnedPerception`]) and the HIL oracle implement the same traits.
 
+pub mod clearance;
 pub mod config;
 pub mod contour;
 pub mod frame;

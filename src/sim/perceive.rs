@@ -15,6 +15,7 @@ use serde::Serialize;
 use untangle_statechart::{Observation, State};
 
 use super::oracle::{self, Truth};
+use crate::perception::clearance::{self, ClearanceConfig};
 use crate::perception::config::ContourConfig;
 use crate::perception::spiderman::denser;
 use crate::perception::{
@@ -44,6 +45,10 @@ pub struct SourceSpec {
     pub oracle_noise: f64,
     /// Directory of the learned models.
     pub models: std::path::PathBuf,
+    /// The clearance check on learned Node Deletion grasps (`None`: off; logs from before
+    /// it have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clearance: Option<ClearanceConfig>,
 }
 
 impl SourceSpec {
@@ -100,6 +105,20 @@ pub struct Seen {
     /// The grasps as (name, x, y, θ°), for the log and the annotated frames.
     pub grasp_log: Vec<(&'static str, [f64; 3])>,
     pub contour: Option<ContourAnalysis>,
+    /// Grasps the clearance check moved.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub moved: Vec<Moved>,
+}
+
+/// A grasp the clearance check moved ([`clearance::clearest`]).
+#[derive(Clone, Debug, Serialize)]
+pub struct Moved {
+    pub grasp: &'static str,
+    /// LOKI's point and the point taken (px).
+    pub from: [f64; 2],
+    pub to: [f64; 2],
+    /// Crowding at each.
+    pub crowding: [f64; 2],
 }
 
 impl Seen {
@@ -120,6 +139,8 @@ pub struct Eyes {
     reference: Option<DensityKey>,
     /// Oracle SPiDERMan: densities after each Node Deletion, newest first (≤ 6).
     densities: VecDeque<f64>,
+    /// Moves learned pull and hold grasps clear of other strands (`None`: as LOKI gave).
+    clearance: Option<ClearanceConfig>,
 }
 
 impl Eyes {
@@ -130,7 +151,15 @@ impl Eyes {
             history: DensityHistory::new(),
             reference: None,
             densities: VecDeque::with_capacity(6),
+            clearance: None,
         }
+    }
+
+    /// With the clearance check on learned Node Deletion grasps (the oracle's are BRUCE's,
+    /// chosen for clearance already).
+    pub fn with_clearance(mut self, clearance: Option<ClearanceConfig>) -> Self {
+        self.clearance = clearance;
+        self
     }
 
     /// Whether learned SPiDERMan still needs I_ref (the oracle needs none).
@@ -253,6 +282,7 @@ impl Eyes {
                     }
                     g[0].point = p;
                     g[1].point = h;
+                    seen.moved = self.clear_pull_hold(frame, &mut g);
                 } else {
                     // Sec. IV-B: θ_pull = atan2(p_pull − p_hold), θ_hold = θ_pull + 90°.
                     let (tp, th) = grasp::node_deletion_angles(pull, hold);
@@ -277,6 +307,46 @@ impl Eyes {
             Needs::Nothing | Needs::Done => {}
         }
         Ok(seen)
+    }
+
+    /// The clearance check (when on, for learned grasps): the pull, then the hold, walked
+    /// along its strand to its clearest point, each kept as far from the other as HULK's
+    /// pair must be.
+    fn clear_pull_hold(&self, frame: &RgbImage, g: &mut [Grasp]) -> Vec<Moved> {
+        let mut moved = Vec::new();
+        let (Some(cfg), Source::Learned { .. }) = (&self.clearance, &self.source) else {
+            return moved;
+        };
+        let mask = contour::cable_mask(frame, &self.contour);
+        let apart = crate::perception::hulk::PULL_HOLD_PX.0;
+        for (me, other, name) in [(0, 1, "pull"), (1, 0, "hold")] {
+            let from = g[me].point;
+            let s = clearance::clearest(
+                &mask,
+                from,
+                g[me].theta_deg,
+                Some((g[other].point, apart)),
+                cfg,
+            );
+            if s.walked_px > 0.0 {
+                tracing::info!(
+                    grasp = name,
+                    from = ?[from.x, from.y],
+                    to = ?[s.point.x, s.point.y],
+                    crowding_before = s.crowding_before,
+                    crowding_after = s.crowding_after,
+                    "grasp moved along its strand, clear of other strands"
+                );
+                moved.push(Moved {
+                    grasp: name,
+                    from: [from.x, from.y],
+                    to: [s.point.x, s.point.y],
+                    crowding: [s.crowding_before, s.crowding_after],
+                });
+            }
+            g[me].point = s.point;
+        }
+        moved
     }
 
     /// The chart's observation after `completed` finished, from the frame taken with both

@@ -132,6 +132,7 @@ mod tests {
         let spec = SourceSpec {
             mode: "learned".into(),
             oracle_noise: 0.0,
+            clearance: None,
             models: "models".into(),
         };
         let mut eyes = Eyes::new(spec.build(1).unwrap(), setup.contour.clone());

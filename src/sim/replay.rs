@@ -73,6 +73,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
         })?;
     let source: SourceSpec = serde_json::from_value(trial["perception"].clone())
         .map_err(|e| bad(format!("{TOPIC_TRIAL}: perception: {e}")))?;
+    if let Some(c) = &source.clearance {
+        c.validate()
+            .map_err(|e| bad(format!("{TOPIC_TRIAL}: perception: {e}")))?;
+    }
     let spec = &trial["spec"];
     let seed = spec["seed"]
         .as_u64()
@@ -100,7 +104,8 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             .build(seed)
             .map_err(|e| bad(format!("perception: {e}")))?,
         setup.contour.clone(),
-    );
+    )
+    .with_clearance(source.clearance.clone());
     let policy = Policy {
         max_actions,
         ..Policy::paper(policy)

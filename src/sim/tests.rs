@@ -40,6 +40,7 @@ fn oracle() -> SourceSpec {
     SourceSpec {
         mode: "oracle".into(),
         oracle_noise: 1.5,
+        clearance: None,
         models: "models".into(),
     }
 }
@@ -80,6 +81,31 @@ fn short_trial(setup: &Setup, path: PathBuf) -> super::run::RunOutcome {
         gate: &mut NoGate,
     };
     run(&r, world, &mut eyes, controls).unwrap()
+}
+
+#[test]
+fn the_clearance_check_is_recorded_in_the_perception_spec_and_old_logs_read_as_off() {
+    use crate::perception::clearance::ClearanceConfig;
+    // A log from before the check: no field, so no check on replay.
+    let old = serde_json::json!({"mode": "learned", "oracle_noise": 0.0, "models": "models"});
+    let spec: SourceSpec = serde_json::from_value(old).unwrap();
+    assert_eq!(spec.clearance, None);
+    // Off leaves no field (the log reads as before); on round-trips every setting.
+    assert!(
+        serde_json::to_value(oracle())
+            .unwrap()
+            .get("clearance")
+            .is_none()
+    );
+    let on = SourceSpec {
+        clearance: Some(ClearanceConfig {
+            reach_px: 20.0,
+            ..ClearanceConfig::default()
+        }),
+        ..oracle()
+    };
+    let back: SourceSpec = serde_json::from_value(serde_json::to_value(&on).unwrap()).unwrap();
+    assert_eq!(back, on);
 }
 
 #[test]

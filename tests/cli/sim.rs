@@ -13,6 +13,8 @@ fn arguments_no_trial_can_use_are_refused_by_name() {
         (&["--oracle-noise", "NaN"][..], "oracle-noise"),
         (&["--reidemeister-max-px", "0"][..], "reidemeister-max-px"),
         (&["--reidemeister-max-px", "inf"][..], "reidemeister-max-px"),
+        (&["--grasp-clearance", "NaN"][..], "grasp-clearance"),
+        (&["--grasp-clearance", "1000"][..], "grasp-clearance"),
     ] {
         let mut all = vec!["sim", "--trials", "1", "--out", out];
         all.extend_from_slice(args);
