@@ -111,10 +111,12 @@ def footprint_fill(mask, x, y, theta_deg):
     return float(mask[yi, xi].mean())
 
 
-def footprint(dirs):
+def node_deletion_jaws(dirs):
+    """(decision, its frame as an RGB array, arm, what the jaw closed on) for every Node
+    Deletion jaw whose outcome the log tells: "one strand" when the trial went on past
+    the decision; at a two-strand failure "two strands" or "the other jaw"."""
     import numpy as np
     from PIL import Image
-    out = collections.defaultdict(list)
     for _, t, v in trials(dirs):
         frames = [m for m in t["/camera/image"] if m.get("frame_id") != "reference"]
         decisions = t["/perception/decision"]
@@ -127,14 +129,21 @@ def footprint(dirs):
             if last and not v["verdict"]["success"] and bad is None:
                 continue
             img = np.asarray(Image.open(io.BytesIO(base64.b64decode(fr["data"]))).convert("RGB"))
-            mask = (img.min(axis=2) > 150).astype(float)
             for arm in (0, 1):
-                a = d["actions"][arm]
-                if a is None:
+                if d["actions"][arm] is None:
                     continue
                 kind = ("two strands" if arm == bad else "the other jaw") if last and bad is not None \
                     else "one strand"
-                out[(kind, role(d, arm))].append(footprint_fill(mask, a[0], a[1], a[2]))
+                yield d, img, arm, kind
+
+
+def footprint(dirs):
+    import numpy as np
+    out = collections.defaultdict(list)
+    for d, img, arm, kind in node_deletion_jaws(dirs):
+        mask = (img.min(axis=2) > 150).astype(float)
+        a = d["actions"][arm]
+        out[(kind, role(d, arm))].append(footprint_fill(mask, a[0], a[1], a[2]))
     for k in sorted(out):
         x = np.array(out[k])
         q1, q3 = np.percentile(x, [25, 75])
@@ -167,32 +176,16 @@ def run_width(mask, x, y, theta_deg, cable_px=5 * PX_PER_MM, widest=2 * 1.4 * 5 
 
 def width(dirs):
     import numpy as np
-    from PIL import Image
     out = collections.defaultdict(list)
     moved = collections.Counter()
-    for _, t, v in trials(dirs):
-        frames = [m for m in t["/camera/image"] if m.get("frame_id") != "reference"]
-        decisions = t["/perception/decision"]
-        bad = two_strand_arm(v)
-        for k, (d, fr) in enumerate(zip(decisions, frames)):
-            if d["state"] != "NodeDeletion":
-                continue
-            last = k == len(decisions) - 1
-            if last and not v["verdict"]["success"] and bad is None:
-                continue
-            img = np.asarray(Image.open(io.BytesIO(base64.b64decode(fr["data"]))).convert("RGB")).astype(int)
-            luma = (img[..., 0] * 4899 + img[..., 1] * 9617 + img[..., 2] * 1868 + 8192) >> 14
-            mask = luma > 105
-            names = [m["grasp"] for m in d["seen"].get("moved", [])]
-            for arm in (0, 1):
-                a = d["actions"][arm]
-                if a is None:
-                    continue
-                kind = ("two strands" if arm == bad else "the other jaw") if last and bad is not None \
-                    else "one strand"
-                out[(kind, role(d, arm))].append(run_width(mask, a[0], a[1], a[2]))
-                if role(d, arm) in names:
-                    moved[(role(d, arm), kind)] += 1
+    for d, img, arm, kind in node_deletion_jaws(dirs):
+        # The host's cable mask: OpenCV's gray > 105 (src/perception/contour.rs).
+        img = img.astype(int)
+        mask = ((img[..., 0] * 4899 + img[..., 1] * 9617 + img[..., 2] * 1868 + 8192) >> 14) > 105
+        a = d["actions"][arm]
+        out[(kind, role(d, arm))].append(run_width(mask, a[0], a[1], a[2]))
+        if role(d, arm) in [m["grasp"] for m in d["seen"].get("moved", [])]:
+            moved[(role(d, arm), kind)] += 1
     for k in sorted(out):
         x = np.array(out[k])
         print(f"{k[0]:14s} {k[1]:5s} {len(x):4d} jaws: run width median {np.median(x):.0f} px,"
