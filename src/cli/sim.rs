@@ -107,8 +107,9 @@ pub struct SimArgs {
     /// by default the paper's, all the way (docs/closed-loop.md has both measured).
     #[arg(long)]
     reidemeister_max_px: Option<f64>,
-    /// Learned perception: walk each Node Deletion grasp up to PX along its strand to
-    /// where the jaw is clearest of other strands (`0`: as LOKI gave it).
+    /// Learned perception: a Node Deletion grasp whose jaw would straddle two strands (or
+    /// none) moves up to PX along its strand onto one strand, clear of other cable (`0`:
+    /// off, the grasps as LOKI gave them).
     #[arg(long, value_name = "PX", default_value_t = 0.0)]
     grasp_clearance: f64,
 }

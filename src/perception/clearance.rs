@@ -123,7 +123,7 @@ impl ClearanceConfig {
 pub struct Slide {
     pub point: Px,
     /// How far the grasp moved (px; 0 when it stayed).
-    pub walked_px: f64,
+    pub moved_px: f64,
     /// Crowding at the learned point and at the chosen one (1 = no place to grasp).
     pub crowding_before: f64,
     pub crowding_after: f64,
@@ -226,7 +226,7 @@ pub fn clearest(
     let before = crowding(mask, p, theta_deg, cfg);
     let mut best = Slide {
         point: p,
-        walked_px: 0.0,
+        moved_px: 0.0,
         crowding_before: before,
         crowding_after: before,
     };
@@ -256,7 +256,7 @@ pub fn clearest(
                 best_cost = c + cfg.cost_per_px * moved;
                 best = Slide {
                     point: mid,
-                    walked_px: moved,
+                    moved_px: moved,
                     crowding_before: before,
                     crowding_after: c,
                 };
@@ -291,7 +291,7 @@ mod tests {
         assert!(!straddles(&m, Px::new(100.0, 62.0), 90.0, &cfg));
         let s = clearest(&m, Px::new(100.0, 62.0), 90.0, None, &cfg);
         assert_eq!(s.point, Px::new(100.0, 62.0));
-        assert_eq!(s.walked_px, 0.0);
+        assert_eq!(s.moved_px, 0.0);
     }
 
     #[test]
@@ -305,7 +305,7 @@ mod tests {
         assert_eq!(crowding(&m, p, 90.0, &cfg), 1.0);
         let s = clearest(&m, p, 90.0, None, &cfg);
         assert!(s.point.x > 100.0 && (s.point.y - 60.0).abs() < 1.5, "{s:?}");
-        assert!(s.walked_px <= cfg.reach_px + cfg.cable_width_px, "{s:?}");
+        assert!(s.moved_px <= cfg.reach_px + cfg.cable_width_px, "{s:?}");
         assert!(s.crowding_after < 0.2, "{s:?}");
     }
 

@@ -13,7 +13,7 @@
 //! - [`spiderman`]: d(I1, I2), pairwise or embedding models, the image history.
 //! - [`contour`]: threshold → Suzuki–Abe contours → p̂_c, extremes, Eq. 5, Eq. 6.
 //! - [`grasp`]: the analytic (no-LOKI) grasp angles.
-//! - [`clearance`]: moves a learned grasp along its strand, clear of other strands.
+//! - [`clearance`]: moves a grasp that would straddle two strands onto one, along its strand.
 //! - [`config`]: thresholds, workspace points, model paths (default `models/`).
 //!
 //! The model I/O contract (names, shapes, layout, normalisation) is in

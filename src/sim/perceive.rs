@@ -328,7 +328,7 @@ impl Eyes {
                 Some((g[other].point, apart)),
                 cfg,
             );
-            if s.walked_px > 0.0 {
+            if s.moved_px > 0.0 {
                 tracing::info!(
                     grasp = name,
                     from = ?[from.x, from.y],
