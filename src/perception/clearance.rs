@@ -8,6 +8,9 @@
 //! strand (median 27 px against 14 px for clean closes): two strands side by side, or a
 //! crossing. This module finds such a jaw a point on its own strand, within a few mm,
 //! where the line crosses one strand and the fingers land clearest of other cable.
+//! Measured in the loop it is not better (51 against 58 of 96 trials), so `untangle sim`
+//! runs it only with `--grasp-clearance PX`; most two-strand closes take cable that was
+//! not under the jaw in the picture at all (docs/closed-loop.md).
 //!
 //! Geometry, in the jaw frame at the grasp angle θ (the closing axis `a`; the strand runs
 //! along `b`, across it): the fingers close along `a` and sit on both sides of the strand.
