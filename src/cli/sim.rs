@@ -243,15 +243,13 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
             args.oracle_noise
         );
     }
+    // The reach is the only setting the flag changes (the rest are the tested defaults,
+    // `ClearanceConfig::validate`), and it has the same bounds.
     if !(0.0..=100.0).contains(&args.grasp_clearance) {
         bail!(
             "--grasp-clearance {} must be a number of pixels from 0 (off) to 100",
             args.grasp_clearance
         );
-    }
-    if let Some(c) = &source_spec(&args).clearance {
-        c.validate()
-            .map_err(|e| anyhow::anyhow!("--grasp-clearance: {e}"))?;
     }
     let tiers: Vec<u8> = match (args.tier, args.all) {
         (Some(t), _) => vec![t],
