@@ -8,6 +8,7 @@
 pub mod cable;
 pub mod camera;
 pub mod camera_faults;
+pub mod closes;
 pub mod density;
 pub mod invariant;
 pub mod knots;

@@ -10,6 +10,7 @@
 
 use crate::cable::gripper::{JawGeometry, JawPose};
 use crate::camera::Camera;
+use crate::closes::{CloseSnapshot, CloseWatch};
 use crate::robot::kinematics::Pose;
 use crate::robot::link::RobotTransport;
 use crate::robot::server::ArmServer;
@@ -130,10 +131,11 @@ pub struct Rig<T: RobotTransport> {
     yaw: [f64; 2],
     /// Jaw events of every world frame since the last [`Rig::take_events`].
     events: RigEvents,
+    closes: CloseWatch,
 }
 
 /// What happened to the jaws since the events were last taken (the referee's input).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq)]
 pub struct RigEvents {
     /// The jaws' bodies overlapped (failure A).
     pub jaw_collision: bool,
@@ -152,6 +154,8 @@ pub struct RigEvents {
     /// The first failure-A event of these frames, when and what, so a flight log says
     /// where a grasp went wrong without a debugger.
     pub first_a: Option<Incident>,
+    /// The world at each jaw close of these frames, in order (for the flight log).
+    pub closes: Vec<CloseSnapshot>,
 }
 
 /// A failure-A event as it was first seen.
@@ -249,6 +253,7 @@ impl<T: RobotTransport> Rig<T> {
                 min_gap: f64::INFINITY,
                 ..RigEvents::default()
             },
+            closes: CloseWatch::default(),
         }
     }
 
@@ -311,6 +316,8 @@ impl<T: RobotTransport> Rig<T> {
         if self.events.first_a.is_none() {
             self.events.first_a = self.incident();
         }
+        let t = self.world_time.as_secs_f64();
+        self.closes.observe(&self.world, t, &mut self.events.closes);
         for arm in Arm::BOTH {
             let (i, e) = (index(arm), self.world.events(arm));
             self.events.jaw_collision |= e.jaw_collision;

@@ -8,6 +8,7 @@ use std::sync::Arc;
 use image::RgbImage;
 use serde::Serialize;
 use serde_json::json;
+use untangle_hil::closes::CloseSnapshot;
 use untangle_hil::world::World;
 use untangle_statechart::{Observation, TransitionRecord};
 
@@ -28,6 +29,7 @@ use untangle_hil::robot::link::PipeEnd;
 /// Topics of the loop's own messages (the datagram and image topics are the recorder's).
 pub const TOPIC_TRIAL: &str = "/sim/trial";
 pub const TOPIC_CABLE: &str = "/hil/cable";
+pub const TOPIC_CLOSE: &str = "/hil/close";
 pub const TOPIC_DECISION: &str = "/perception/decision";
 pub const TOPIC_TRANSITION: &str = "/chart/transition";
 pub const TOPIC_FAULT: &str = "/fault";
@@ -130,6 +132,11 @@ impl TrialLog for Recording<'_> {
     }
     fn reference(&mut self, frame: &RgbImage) {
         self.tx.image(0, REFERENCE_FRAME_ID, png(frame));
+    }
+    fn closes(&mut self, closes: &[CloseSnapshot]) {
+        for c in closes {
+            self.tx.json(TOPIC_CLOSE, ns(c.t), c);
+        }
     }
 }
 

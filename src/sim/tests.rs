@@ -144,11 +144,48 @@ fn two_lockstep_runs_of_one_seed_write_identical_logs_and_replay_agrees() {
         fb.len()
     );
     assert_eq!(a.report.verdict, b.report.verdict);
+    closes_are_recorded_in_pairs(&a.log);
 
     let r = replay(&a.log).unwrap();
     assert_eq!(r.divergence, None);
     assert_eq!(r.decisions, a.report.decisions);
     assert!(r.transitions >= 1);
+}
+
+/// The log's jaw closes: every catch follows its jaw's start of the close, at the same
+/// world state's time or later, and names the strands held; a start names none.
+fn closes_are_recorded_in_pairs(log: &std::path::Path) {
+    let msgs = crate::record::read(log).unwrap();
+    let closes: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == super::run::TOPIC_CLOSE)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    let mut began = [None, None];
+    let mut caught = 0;
+    for c in &closes {
+        let arm = usize::from(c["arm"] == "right");
+        let t = c["t"].as_f64().unwrap();
+        let held = c["held"].as_array().unwrap();
+        assert_eq!(c["cable"].as_array().unwrap().len(), 101, "{c}");
+        assert_eq!(c["jaws"].as_array().unwrap().len(), 2, "{c}");
+        match c["phase"].as_str().unwrap() {
+            "began" => {
+                assert!(held.is_empty(), "{c}");
+                began[arm] = Some(t);
+            }
+            "caught" => {
+                assert!(!held.is_empty(), "{c}");
+                assert!(
+                    began[arm].is_some_and(|b| b <= t),
+                    "a catch with no start: {c}"
+                );
+                caught += 1;
+            }
+            other => panic!("phase {other}"),
+        }
+    }
+    assert!(caught >= 2, "{caught} catches in {} closes", closes.len());
 }
 
 /// Copies the flight log `from` to `to` without the servo's topics, passing each JSON

@@ -9,6 +9,7 @@
 
 use image::RgbImage;
 use serde::Serialize;
+use untangle_hil::closes::CloseSnapshot;
 use untangle_hil::referee::{self, Ending, Verdict};
 use untangle_hil::render::{Look, Renderer};
 use untangle_statechart::{
@@ -80,6 +81,9 @@ pub trait TrialLog {
     fn decision(&mut self, _d: &Decision, _frame: &RgbImage) {}
     fn transition(&mut self, _t: f64, _r: &TransitionRecord, _o: &Observation) {}
     fn fault(&mut self, _t: f64, _what: &str) {}
+    /// The world at each jaw close during a motion (the HIL's ground truth, so that a bad
+    /// grasp can be traced to where the jaw and the cable were when it closed).
+    fn closes(&mut self, _closes: &[CloseSnapshot]) {}
     /// I_ref (Eq. 4), rendered at setup for learned SPiDERMan.
     fn reference(&mut self, _frame: &RgbImage) {}
 }
@@ -297,6 +301,7 @@ pub fn run<T: Transport>(
         if fault.is_none() && interrupt.is_none() {
             let motion = rig.follow(trajectories, &stop)?;
             let events = rig.take_events();
+            log.closes(&events.closes);
             if events.penetration && !penetrated {
                 log.fault(
                     rig.now().as_secs_f64(),
@@ -397,6 +402,7 @@ pub fn run<T: Transport>(
         }
     };
     let settle_events = rig.take_events();
+    log.closes(&settle_events.closes);
     penetrated |= settle_events.penetration;
     min_gap = min_gap.min(settle_events.min_gap);
     let verdict = rig.with_world(|w| {
