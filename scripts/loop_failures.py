@@ -21,7 +21,14 @@ directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
   projected with the HIL's default overhead camera). Strands outside it at the frame
   moved, or the jaw landed elsewhere, between the picture and the close.
 
-    python3 scripts/loop_failures.py kinds|span|footprint|width|held DIR...
+- `closes`: from the world at each Node Deletion jaw's close (`/hil/close`, recorded by
+  the HIL since session 13), by what the jaw caught and its role: how far the jaw began to
+  close from its grasp point (and along its closing axis), its yaw error, how far the
+  held nodes moved between the frame and the start of the close and during the close,
+  whether each held strand was inside the jaw's box (the jaw as it began to close) at
+  the frame and at the start, and which jaw was nearer the held node that moved most.
+
+    python3 scripts/loop_failures.py kinds|span|footprint|width|held|closes DIR...
 
 Needs `mcap`, `numpy` and `Pillow` (pip).
 """
@@ -242,8 +249,98 @@ def held(dirs):
               f" outside it by a median {np.median(x):.1f} mm, over 4 mm in {100 * (x > 4).mean():.0f} %")
 
 
+def to_table(x, y):
+    """A pixel to the table point (m) under it (the inverse of `to_pixels` at z = 0)."""
+    f = 640 * 0.40 / 0.24
+    return (x - 320) * 0.40 / f, -(y - 240) * 0.40 / f
+
+
+def in_box(jaw, points, radius=2.5e-3):
+    """Per point: inside the open jaw's capture box (hil/src/cable/gripper.rs `advance`:
+    |u| <= half gap at the point's height + r/4, |v| <= w/2 + r/2, -r/2 <= z <= 12 mm),
+    with the fingers at `jaw`'s opening; and the distance outside it (m, 0 inside)."""
+    import numpy as np
+    p = np.asarray(points, dtype=float) - np.asarray(jaw["position"])
+    c, s = math.cos(jaw["yaw"]), math.sin(jaw["yaw"])
+    u, v, z = p[:, 0] * c + p[:, 1] * s, -p[:, 0] * s + p[:, 1] * c, p[:, 2]
+    half = np.maximum(0.5 * jaw["opening"] * (1 - np.clip(z, 0, None) / 0.012), 0)
+    du = np.maximum(np.abs(u) - half - 0.25 * radius, 0)
+    dv = np.maximum(np.abs(v) - 0.002 - 0.5 * radius, 0)
+    dz = np.maximum(np.maximum(-0.5 * radius - z, z - 0.012), 0)
+    out = np.sqrt(du ** 2 + dv ** 2 + dz ** 2)
+    return out == 0, out
+
+
+def node_deletion_closes(dirs):
+    """Per Node Deletion jaw that caught cable: (role, strands held, the decision's action,
+    the cable at the decision's frame, the close's start and its catch) from `/hil/close`."""
+    for _, t, _ in trials(dirs):
+        decisions = t["/perception/decision"]
+        cables = t["/hil/cable"]
+        closes = t["/hil/close"]
+        for k, d in enumerate(decisions):
+            if d["state"] != "NodeDeletion" or k >= len(cables):
+                continue
+            end = decisions[k + 1]["t"] if k + 1 < len(decisions) else math.inf
+            mine = [c for c in closes if d["t"] <= c["t"] < end]
+            for arm, name in ((0, "left"), (1, "right")):
+                a = d["actions"][arm]
+                caught = next((c for c in mine if c["arm"] == name and c["phase"] == "caught"), None)
+                if a is None or caught is None:
+                    continue
+                began = [c for c in mine if c["arm"] == name and c["phase"] == "began" and c["t"] <= caught["t"]]
+                if began:
+                    yield role(d, arm), len(caught["held"]), a, cables[k]["points"], began[-1], caught
+
+
+def closes(dirs):
+    """Where the jaw was and where the held cable was, at the frame and at the close."""
+    import numpy as np
+    rows = collections.defaultdict(lambda: collections.defaultdict(list))
+    for rl, strands, a, frame_cable, began, caught in node_deletion_closes(dirs):
+        arm = 0 if caught["arm"] == "left" else 1
+        key = (f"{min(strands, 2)} strand{'s' if strands > 1 else ''}", rl)
+        r = rows[key]
+        jaw = began["jaws"][arm]
+        other = began["jaws"][1 - arm]
+        gx, gy = to_table(a[0], a[1])
+        th = math.radians(-a[2])  # image angles turn the other way on the table
+        off = np.array(jaw["position"][:2]) - (gx, gy)
+        r["landing mm"].append(1e3 * float(np.hypot(*off)))
+        r["landing along closing mm"].append(1e3 * abs(off @ (math.cos(th), math.sin(th))))
+        r["yaw error deg"].append(abs((math.degrees(jaw["yaw"] - th) + 90) % 180 - 90))
+        nodes = sorted({i for lo, hi in caught["held"] for i in range(lo, hi + 1)})
+        f, b, c = (np.asarray(x)[nodes] for x in (frame_cable, began["cable"], caught["cable"]))
+        r["held moved frame->began mm"].append(1e3 * float(np.linalg.norm(b - f, axis=1).max()))
+        r["held moved began->caught mm"].append(1e3 * float(np.linalg.norm(c - b, axis=1).max()))
+        # Per held strand: was it in the box (the jaw as it began to close) at the frame?
+        for lo, hi in caught["held"]:
+            span = list(range(lo, hi + 1))
+            at_frame = in_box(jaw, np.asarray(frame_cable)[span])[0].any()
+            at_began = in_box(jaw, np.asarray(began["cable"])[span])[0].any()
+            r["strand in box at frame %"].append(100.0 * at_frame)
+            r["strand in box at began %"].append(100.0 * at_began)
+        # Which jaw was nearer the held nodes that moved most before the close began.
+        moved = np.linalg.norm(b - f, axis=1)
+        i = int(moved.argmax())
+        if moved[i] > 2e-3:
+            near = [float(np.linalg.norm(b[i, :2] - np.asarray(j["position"][:2]))) for j in (jaw, other)]
+            r["moved >2 mm, nearer this jaw %"].append(100.0 * (near[0] <= near[1]))
+    for key in sorted(rows):
+        r = rows[key]
+        print(f"{key[0]}, {key[1]} jaw: {len(r['landing mm'])} closes")
+        for m, x in r.items():
+            x = np.asarray(x)
+            if m.endswith("%"):
+                print(f"    {m:34s} {x.mean():5.0f} (of {len(x)})")
+            else:
+                q1, q3 = np.percentile(x, [25, 75])
+                print(f"    {m:34s} median {np.median(x):5.1f} (quartiles {q1:.1f}-{q3:.1f})")
+
+
 if __name__ == "__main__":
-    modes = {"kinds": kinds, "span": span, "footprint": footprint, "width": width, "held": held}
+    modes = {"kinds": kinds, "span": span, "footprint": footprint, "width": width, "held": held,
+             "closes": closes}
     if len(sys.argv) < 3 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     modes[sys.argv[1]](sys.argv[2:])

@@ -16,7 +16,8 @@ use serde::Serialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClosePhase {
-    /// The jaw's opening first shrank after opening (the fingers start to close).
+    /// The jaw's opening shrank after a frame in which it did not (the fingers start to
+    /// close).
     Began,
     /// The jaw first held cable (the gap reached the strands between the fingers).
     Caught,
@@ -57,16 +58,11 @@ impl CloseWatch {
         for (i, arm) in Arm::BOTH.into_iter().enumerate() {
             let jaw = world.jaw(arm);
             let opening = jaw.pose().opening;
-            let began = match self.opening[i] {
-                Some(before) if opening < before - STILL => {
-                    !std::mem::replace(&mut self.closing[i], true)
-                }
-                Some(before) if opening > before + STILL => {
-                    self.closing[i] = false;
-                    false
-                }
-                _ => false,
-            };
+            // A close begins with the first frame of a shrinking run: the jaw may come
+            // home at any angle, so a close is not only one that follows an opening.
+            let closing = self.opening[i].is_some_and(|before| opening < before - STILL);
+            let began = closing && !self.closing[i];
+            self.closing[i] = closing;
             self.opening[i] = Some(opening);
             let holding = jaw.is_holding();
             let caught = holding && !self.holding[i];
@@ -150,12 +146,16 @@ mod tests {
         assert_eq!(caught.held.len(), 1, "one strand: {:?}", caught.held);
         assert_eq!(caught.cable.len(), w.params().cable.nodes);
         assert!((began.jaws[0].opening - 0.00825).abs() < 1e-9);
-        // Holding still and then reopening begins no new close; closing again does.
+        // Holding still or reopening begins no new close; closing again does, after a
+        // pause as after an opening.
         frame(&mut w, &mut watch, pose(0.001, 0.0), &mut out);
+        frame(&mut w, &mut watch, pose(0.001, 0.01), &mut out);
         frame(&mut w, &mut watch, pose(0.001, 0.01), &mut out);
         assert_eq!(out.len(), 2);
         frame(&mut w, &mut watch, pose(0.001, 0.008), &mut out);
-        assert_eq!(out.len(), 3);
-        assert_eq!(out[2].phase, ClosePhase::Began);
+        frame(&mut w, &mut watch, pose(0.001, 0.008), &mut out);
+        frame(&mut w, &mut watch, pose(0.001, 0.007), &mut out);
+        let phases: Vec<_> = out[2..].iter().map(|s| s.phase).collect();
+        assert_eq!(phases, [ClosePhase::Began, ClosePhase::Began]);
     }
 }
