@@ -15,6 +15,15 @@ pub struct ReplayArgs {
 
 pub fn run(args: ReplayArgs) -> Result<ExitCode> {
     let r = replay(&args.log)?;
+    if let Some((recorded, here)) = &r.other_kernels {
+        // Not an error: the replay still says whether it agreed.
+        println!(
+            "note: the log was recorded where tract ran its {} kernels, and here it runs its {here} ones; \
+             learned perception can differ in the last bits between them (TRACT_CPU_ISA=-FEATURE here, \
+             or on the recording machine, runs the same kernels on both)",
+            recorded.as_deref().unwrap_or("(not recorded)")
+        );
+    }
     match r.divergence {
         None => {
             println!(

@@ -41,6 +41,15 @@ pub trait Inference: Send {
 type Plan = TypedSimplePlan;
 type State = SimpleState<TypedFact, Box<dyn TypedOp>>;
 
+/// The instruction sets tract dispatches its kernels for on this machine, as tract names
+/// them (`x86_64,fma,avx2,avx512f`, ...): what it probed, edited by `TRACT_CPU_ISA`. A
+/// machine with AVX-512 runs other matrix kernels than one with only AVX2, whose sums
+/// round differently in the last bits, so learned perception is bit-identical only
+/// between machines with the same set; the flight log records it for replay.
+pub fn kernel_isa() -> String {
+    format!("{:?}", tract_linalg::isa::native())
+}
+
 /// An ONNX model on tract.
 pub struct TractModel {
     path: PathBuf,

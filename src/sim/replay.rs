@@ -49,6 +49,11 @@ pub struct ReplayReport {
     pub decisions: usize,
     pub transitions: usize,
     pub divergence: Option<Divergence>,
+    /// Learned perception only: tract's kernel instruction sets where the log was
+    /// recorded (`None` in a log from before they were recorded) and here, when the two
+    /// differ ([`crate::perception::inference::kernel_isa`]): the models' outputs can then
+    /// differ in the last bits, and a decision near a threshold with them.
+    pub other_kernels: Option<(Option<String>, String)>,
 }
 
 fn json_of(data: &[u8]) -> Option<Value> {
@@ -99,6 +104,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
             .validate()
             .map_err(|e| bad(format!("{TOPIC_TRIAL}: planner: {e}")))?;
     }
+    let here = crate::perception::inference::kernel_isa();
+    let recorded_isa = trial["tract_isa"].as_str().map(str::to_string);
+    let other_kernels = (source.mode == "learned" && recorded_isa.as_deref() != Some(&here))
+        .then_some((recorded_isa, here));
     let mut eyes = Eyes::new(
         source
             .build(seed)
@@ -166,6 +175,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                     return Ok(ReplayReport {
                         decisions,
                         transitions,
+                        other_kernels,
                         divergence: Some(Divergence {
                             index: decisions,
                             topic: TOPIC_DECISION,
@@ -207,6 +217,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                     return Ok(ReplayReport {
                         decisions,
                         transitions,
+                        other_kernels,
                         divergence: Some(Divergence {
                             index: transitions,
                             topic: TOPIC_TRANSITION,
@@ -238,6 +249,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     Ok(ReplayReport {
         decisions,
         transitions,
+        other_kernels,
         divergence: None,
     })
 }

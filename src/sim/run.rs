@@ -197,6 +197,7 @@ pub fn run_wrapped<L: Link>(
             "perception": run.source,
             "transport": run.transport,
             "planner": run.setup.planner,
+            "tract_isa": crate::perception::inference::kernel_isa(),
         }),
     );
     let frames = match &run.frames {

@@ -234,6 +234,31 @@ fn replay_reports_the_first_divergence_of_a_tampered_log() {
     let r = replay(&tampered).unwrap();
     let d = r.divergence.expect("the tampered decision is caught");
     assert_eq!((d.index, d.topic), (0, super::run::TOPIC_DECISION));
+    assert_eq!(r.other_kernels, None, "the oracle runs no tract kernels");
+
+    // A learned log says which kernels tract ran; replay names both sets when they are
+    // not this machine's (the decisions then need not agree bit for bit).
+    let here = crate::perception::inference::kernel_isa();
+    let as_learned = |isa: Option<&str>, name: &str| {
+        let to = dir.0.join(name);
+        rewrite_log(&a.log, &to, |topic, v| {
+            if topic == super::run::TOPIC_TRIAL {
+                v["perception"]["mode"] = serde_json::json!("learned");
+                match isa {
+                    Some(isa) => v["tract_isa"] = serde_json::json!(isa),
+                    None => drop(v.as_object_mut().unwrap().remove("tract_isa")),
+                }
+            }
+            true
+        });
+        replay(&to).unwrap().other_kernels
+    };
+    assert_eq!(as_learned(Some(&here), "same.mcap"), None);
+    assert_eq!(
+        as_learned(Some("x86_64"), "other.mcap"),
+        Some((Some("x86_64".to_string()), here.clone()))
+    );
+    assert_eq!(as_learned(None, "old.mcap"), Some((None, here)));
 
     // Bad input is named, not replayed as a divergence or as "all identical": the
     // decisions left out (the verdict counts them), or a cable message without points.
