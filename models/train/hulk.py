@@ -301,8 +301,9 @@ def decode_endpoints(ml, mr, window):
 
 # Pull-hold spacing (BRUCE's two points of one Node Deletion), image px: the labels show
 # 23.6-103.2 px over 490 in-view training states with a move (seed-3 set and s5), median
-# 37; the lower end is the jaws' own (two open jaws need 24 px), as PULL_HOLD_PX in Rust.
-PULL_HOLD_MIN_PX = 28.0
+# 37; the lower end is 40 px, as PULL_HOLD_PX in Rust (why: its doc comment; jaws closer
+# than 15 mm close on two strands at a crossing more often). Before 2026-12-18: 28 px.
+PULL_HOLD_MIN_PX = 40.0
 PULL_HOLD_MAX_PX = 110.0
 
 

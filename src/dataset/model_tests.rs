@@ -134,7 +134,8 @@ fn heldout_states(want: usize) -> Vec<State> {
 /// card's figures (seed 900, the 2026-12-17 fine-tune of the 2×2-pooled U-net, joint
 /// endpoint and pull/hold decodes with the 28 px spacing, perception/hulk/) are 93 %
 /// within 8 px, pull 17.5 px, hold 35.9 px; here (16 states of seed 977) it measured
-/// 100 %, 0.6 px, 9.7 px, 35.3 px. Its base (2026-12-15) measured 100 %, 0.7 px, 9.9 px,
+/// 100 %, 0.6 px, 9.7 px, 35.3 px, and with the 40 px spacing (2026-12-18, better in the
+/// loop) 100 %, 0.6 px, 13.1 px, 33.0 px. Its base (2026-12-15) measured 100 %, 0.7 px, 9.9 px,
 /// 24.0 px, the model before that 82 %, 1.2 px, 23.0 px, 39.9 px, and the per-map endpoint
 /// decode 47 %, below 67 %.
 const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.93;

@@ -7,12 +7,18 @@ use super::{Grid, Keypoint, soft_argmax_at};
 /// The pull–hold spacing, image px: BRUCE's two points of one Node Deletion (Sec. IV-A)
 /// are never on one spot and never across the frame. Measured on the training labels
 /// (`labels.jsonl` of the seed-3 and seed-5 sets, 490 in-view states with a move):
-/// 23.6–103.2 px, median 37 px. The lower end is the jaws' own: two jaws open for a grasp
-/// (5.9 mm between the tips, 1.5 mm fingers) need 8.9 mm ≈ 24 px between their centres,
-/// and a pair decoded 20–24 px apart collided at the pre-grasp in 5 of 12 learned tier-2
-/// trials (2026-12-17); 28 px leaves the soft-argmax a few px of play. Only 45 of 2004
-/// labelled pairs (seeds 6, 902, 903) are closer than that.
-pub const PULL_HOLD_PX: (f64, f64) = (28.0, 110.0);
+/// 23.6–103.2 px, median 37 px. Two jaws open for a grasp (5.9 mm between the tips,
+/// 1.5 mm fingers) need 8.9 mm ≈ 24 px between their centres: a pair decoded 20–24 px
+/// apart collided at the pre-grasp in 5 of 12 learned tier-2 trials (2026-12-17).
+///
+/// The lower end is 40 px (15 mm), above the labels' median, because of what the jaws
+/// close on: in the HIL's record of every close (`/hil/close`, learned HL, base seeds 0
+/// and 1, 2026-12-18), a Node Deletion jaw closed on two strands (failure A; almost
+/// always a crossing, one strand stacked on the other between the fingers) in 7 % of
+/// the closes with the jaws under 15 mm apart and 2 % of those further apart. Decoding
+/// at least 40 px apart took the learned HL loop from 84 to 100 of 144 trials (base seeds
+/// 0–2, docs/closed-loop.md); 28 px, the previous lower end, is where it was.
+pub const PULL_HOLD_PX: (f64, f64) = (40.0, 110.0);
 
 /// p̂_pull and p̂_hold from the pull and hold maps (Sec. IV-B: "the means of the four
 /// heatmap outputs"), chosen together: BRUCE's pull and hold are the two points of one
@@ -134,14 +140,14 @@ mod tests {
 
     #[test]
     fn soft_argmaxes_leaning_together_fall_back_to_the_spaced_cells() {
-        // Pull and hold cells 4 apart (32 px), each map with a shoulder towards the other:
-        // the soft-argmaxes lean in to about 25 px, closer than two open jaws fit.
+        // Pull and hold cells 5 apart (40 px), each map with a shoulder towards the other:
+        // the soft-argmaxes lean in under the spacing.
         let p = [(20.0, 20.0, 1.0), (21.5, 20.0, 0.9)];
-        let h = [(24.0, 20.0, 1.0), (22.5, 20.0, 0.9)];
+        let h = [(25.0, 20.0, 1.0), (23.5, 20.0, 0.9)];
         let cell = |u: usize, v: usize| v * 80 + u;
         let leaning = (
             soft_argmax_at(&blob_map(&p), GRID, cell(20, 20), 12.0),
-            soft_argmax_at(&blob_map(&h), GRID, cell(24, 20), 12.0),
+            soft_argmax_at(&blob_map(&h), GRID, cell(25, 20), 12.0),
         );
         assert!(
             dist(leaning.0, leaning.1) < PULL_HOLD_PX.0,
@@ -150,7 +156,7 @@ mod tests {
         let (kp, kh) = pull_hold(&p, &h);
         assert_eq!(
             (kp.point, kh.point),
-            (cell_px(20.0, 20.0), cell_px(24.0, 20.0))
+            (cell_px(20.0, 20.0), cell_px(25.0, 20.0))
         );
         assert!((kp.confidence - 1.0).abs() < 1e-6 && (kh.confidence - 1.0).abs() < 1e-6);
     }
@@ -158,7 +164,7 @@ mod tests {
     #[test]
     fn a_hold_too_far_or_too_near_loses_to_a_weaker_one_in_range() {
         // Hold map: a strong blob 160 px from the pull (beyond the labels' 110 px), one
-        // 8 px away (under 28 px), a weak one 40 px away: only the weak one is admissible.
+        // 8 px away (under 40 px), a weak one 40 px away: only the weak one is admissible.
         let p = [(20.0, 20.0, 1.0)];
         let h = [(40.0, 20.0, 1.0), (21.0, 20.0, 0.95), (20.0, 25.0, 0.3)];
         let (kp, kh) = pull_hold(&p, &h);
@@ -178,19 +184,20 @@ mod tests {
     #[test]
     fn one_blob_flat_and_tiny_maps_still_give_two_points_without_panic() {
         // One blob in both maps: no pair of local maxima but the flat zeros is spaced,
-        // so the pair is (the pull's peak, the hold map's best cell 28..110 px away).
+        // so the pair is (the pull's peak, the hold map's best cell 40..110 px away).
         let b = [(40.0, 30.0, 1.0)];
         let (kp, kh) = pull_hold(&b, &b);
         assert!(near(kp.point, cell_px(40.0, 30.0)), "{:?}", kp.point);
-        // The hold's cell is the first best cell ≥ 28 px away: (38, 27), 28.8 px, its
-        // value e^-6.5 (its soft-argmax is drawn towards the blob, but not onto it).
-        assert!((kh.confidence - (-6.5f32).exp()).abs() < 1e-6, "{kh:?}");
+        // The hold's cell is the first best cell ≥ 40 px away in row-major order:
+        // (40, 25), 5 cells up, its value e^-12.5 (its soft-argmax is drawn towards the
+        // blob, but not onto it).
+        assert!((kh.confidence - (-12.5f32).exp()).abs() < 1e-9, "{kh:?}");
         assert!(dist(kp, kh) > 1.0, "{kp:?} {kh:?}");
-        // Flat maps: the first cell 28 px or more along the first row (4 cells, 32 px).
+        // Flat maps: the first cell 40 px or more along the first row (5 cells).
         let z = vec![0.0f32; 80 * 60];
         let (a, b) = decode_pull_hold(&z, &z, GRID, 12.0);
-        assert_eq!((a.point, b.point), (Px::new(3.5, 3.5), Px::new(35.5, 3.5)));
-        // A 2×2 map (all cells under 28 px apart): the hold map's best cell other than
+        assert_eq!((a.point, b.point), (Px::new(3.5, 3.5), Px::new(43.5, 3.5)));
+        // A 2×2 map (all cells under 40 px apart): the hold map's best cell other than
         // the pull's peak (each soft-argmax window covers the whole map).
         let g = Grid {
             w: 2,
