@@ -126,11 +126,11 @@ mod tests {
         // 0.85 + 0.94; each point keeps the value of the map it came from.
         assert!((kl.confidence - 0.88).abs() < 1e-6 && (kr.confidence - 0.92).abs() < 1e-6);
         // `decode` uses it; pull and hold are decoded from their own maps (the pull at
-        // (46, 22), the hold map's best blob (50, 20) 36 px away).
-        let k = decode(&stack([&l, &r, &[(46.0, 22.0, 0.7)], &l]), 12.0);
+        // (45, 23), the hold map's best blob (50, 20) 47 px away).
+        let k = decode(&stack([&l, &r, &[(45.0, 23.0, 0.7)], &l]), 12.0);
         assert_eq!((k.left, k.right), (kl, kr));
         assert!(
-            near(k.pull.point, cell_px(46.0, 22.0)),
+            near(k.pull.point, cell_px(45.0, 23.0)),
             "{:?}",
             k.pull.point
         );
