@@ -26,7 +26,9 @@ directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
   close from its grasp point (and along its closing axis), its yaw error, how far the
   held nodes moved between the frame and the start of the close and during the close,
   whether each held strand was inside the jaw's box (the jaw as it began to close) at
-  the frame and at the start, and which jaw was nearer the held node that moved most.
+  the frame and at the start, whether the held strands lay one on the other, how far
+  apart the two jaws were (and the two-strand rate by that), and how far the cable far
+  from both jaws (60 mm or more) moved: its drift while settling.
 
     python3 scripts/loop_failures.py kinds|span|footprint|width|held|closes DIR...
 
@@ -297,6 +299,7 @@ def closes(dirs):
     """Where the jaw was and where the held cable was, at the frame and at the close."""
     import numpy as np
     rows = collections.defaultdict(lambda: collections.defaultdict(list))
+    by_apart = collections.defaultdict(list)
     for rl, strands, a, frame_cable, began, caught in node_deletion_closes(dirs):
         arm = 0 if caught["arm"] == "left" else 1
         key = (f"{min(strands, 2)} strand{'s' if strands > 1 else ''}", rl)
@@ -320,12 +323,19 @@ def closes(dirs):
             at_began = in_box(jaw, np.asarray(began["cable"])[span])[0].any()
             r["strand in box at frame %"].append(100.0 * at_frame)
             r["strand in box at began %"].append(100.0 * at_began)
-        # Which jaw was nearer the held nodes that moved most before the close began.
-        moved = np.linalg.norm(b - f, axis=1)
-        i = int(moved.argmax())
-        if moved[i] > 2e-3:
-            near = [float(np.linalg.norm(b[i, :2] - np.asarray(j["position"][:2]))) for j in (jaw, other)]
-            r["moved >2 mm, nearer this jaw %"].append(100.0 * (near[0] <= near[1]))
+        # Stacked: the held strands' heights at the start differ by more than a radius.
+        heights = [float(np.median(np.asarray(began["cable"])[lo:hi + 1, 2])) for lo, hi in caught["held"]]
+        r["held strands stacked %"].append(100.0 * (max(heights) - min(heights) > 2.5e-3))
+        apart = 1e3 * float(np.linalg.norm(np.subtract(jaw["position"][:2], other["position"][:2])))
+        r["jaws apart mm"].append(apart)
+        r["jaws under 15 mm apart %"].append(100.0 * (apart < 15))
+        by_apart["under 15 mm" if apart < 15 else "15 mm or more"].append(strands > 1)
+        # The whole cable's drift: nodes 60 mm or more from both jaws as the close began.
+        fa, ba = np.asarray(frame_cable), np.asarray(began["cable"])
+        jaws = np.array([jaw["position"][:2], other["position"][:2]])
+        far = np.linalg.norm(ba[:, None, :2] - jaws[None], axis=2).min(axis=1) >= 0.06
+        if far.any():
+            r["nodes 60 mm from the jaws moved mm"].append(1e3 * float(np.median(np.linalg.norm((ba - fa)[far], axis=1))))
     for key in sorted(rows):
         r = rows[key]
         print(f"{key[0]}, {key[1]} jaw: {len(r['landing mm'])} closes")
@@ -336,6 +346,8 @@ def closes(dirs):
             else:
                 q1, q3 = np.percentile(x, [25, 75])
                 print(f"    {m:34s} median {np.median(x):5.1f} (quartiles {q1:.1f}-{q3:.1f})")
+    for k, x in sorted(by_apart.items()):
+        print(f"jaws {k} apart: {sum(x)} of {len(x)} closes on two strands ({100 * np.mean(x):.1f} %)")
 
 
 if __name__ == "__main__":
