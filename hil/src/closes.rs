@@ -16,10 +16,13 @@ use serde::Serialize;
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ClosePhase {
-    /// The jaw's opening shrank after a frame in which it did not (the fingers start to
-    /// close).
+    /// The frame about to be stepped shrinks the jaw's opening, and the last one did not:
+    /// the world just before the fingers start to close. A close that pauses for a frame
+    /// and goes on begins again (the jaw may come home at any angle, so a close cannot be
+    /// told from the opening before it).
     Began,
-    /// The jaw first held cable (the gap reached the strands between the fingers).
+    /// The jaw first held cable (the gap reached the strands between the fingers): the
+    /// world after that frame.
     Caught,
 }
 
@@ -33,7 +36,8 @@ pub struct CloseSnapshot {
     pub t: f64,
     /// Both jaws (left, right) as they were.
     pub jaws: [JawPose; 2],
-    /// The first and last node of each strand the jaw holds (empty when it began).
+    /// The first and last node of each strand the jaw holds (empty when a close begins,
+    /// unless a paused close goes on while holding).
     pub held: Vec<(usize, usize)>,
     /// Every cable node (m).
     pub cable: Vec<Point3<f64>>,
@@ -43,44 +47,50 @@ pub struct CloseSnapshot {
 /// begin a close.
 const STILL: f64 = 1e-6;
 
-/// Watches both jaws frame by frame for the two moments of each close.
+/// Watches both jaws frame by frame for the two moments of each close: call
+/// [`CloseWatch::before_frame`] once the frame's jaw commands are set and
+/// [`CloseWatch::after_frame`] once it has been stepped. It only reads the world.
 #[derive(Clone, Debug, Default)]
 pub struct CloseWatch {
-    opening: [Option<f64>; 2],
     closing: [bool; 2],
     holding: [bool; 2],
 }
 
 impl CloseWatch {
-    /// Looks at the world after one frame (at world time `t`), appending a snapshot to
-    /// `out` for each jaw that began to close or caught the cable in that frame.
-    pub fn observe(&mut self, world: &World, t: f64, out: &mut Vec<CloseSnapshot>) {
+    /// Before a frame (world time `t`, the jaws commanded): a snapshot for each jaw whose
+    /// command shrinks its opening when the last frame's did not.
+    pub fn before_frame(&mut self, world: &World, t: f64, out: &mut Vec<CloseSnapshot>) {
         for (i, arm) in Arm::BOTH.into_iter().enumerate() {
             let jaw = world.jaw(arm);
-            let opening = jaw.pose().opening;
-            // A close begins with the first frame of a shrinking run: the jaw may come
-            // home at any angle, so a close is not only one that follows an opening.
-            let closing = self.opening[i].is_some_and(|before| opening < before - STILL);
-            let began = closing && !self.closing[i];
-            self.closing[i] = closing;
-            self.opening[i] = Some(opening);
-            let holding = jaw.is_holding();
-            let caught = holding && !self.holding[i];
-            self.holding[i] = holding;
-            for (phase, now) in [(ClosePhase::Began, began), (ClosePhase::Caught, caught)] {
-                if now {
-                    let gap = world.params().cable.skip_neighbours + 1;
-                    out.push(CloseSnapshot {
-                        arm,
-                        phase,
-                        t,
-                        jaws: [*world.jaw(Arm::Left).pose(), *world.jaw(Arm::Right).pose()],
-                        held: jaw.strand_spans(gap).collect(),
-                        cable: world.cable_points().to_vec(),
-                    });
-                }
+            let closing = jaw.target.opening < jaw.pose().opening - STILL;
+            if closing && !self.closing[i] {
+                out.push(snapshot(world, arm, ClosePhase::Began, t));
             }
+            self.closing[i] = closing;
         }
+    }
+
+    /// After a frame (world time `t`): a snapshot for each jaw that first held cable in it.
+    pub fn after_frame(&mut self, world: &World, t: f64, out: &mut Vec<CloseSnapshot>) {
+        for (i, arm) in Arm::BOTH.into_iter().enumerate() {
+            let holding = world.jaw(arm).is_holding();
+            if holding && !self.holding[i] {
+                out.push(snapshot(world, arm, ClosePhase::Caught, t));
+            }
+            self.holding[i] = holding;
+        }
+    }
+}
+
+fn snapshot(world: &World, arm: Arm, phase: ClosePhase, t: f64) -> CloseSnapshot {
+    let gap = world.params().cable.skip_neighbours + 1;
+    CloseSnapshot {
+        arm,
+        phase,
+        t,
+        jaws: [*world.jaw(Arm::Left).pose(), *world.jaw(Arm::Right).pose()],
+        held: world.jaw(arm).strand_spans(gap).collect(),
+        cable: world.cable_points().to_vec(),
     }
 }
 
@@ -107,12 +117,14 @@ mod tests {
         }
     }
 
-    /// Commands `pose` to the left jaw for one frame and lets the watch look.
+    /// Commands `pose` to the left jaw for one frame and lets the watch look, as the rig
+    /// does.
     fn frame(w: &mut World, watch: &mut CloseWatch, p: JawPose, out: &mut Vec<CloseSnapshot>) {
         w.command_jaw(Arm::Left, p).unwrap();
+        watch.before_frame(w, w.time(), out);
         let dt = w.params().frame_dt;
         w.step(dt).unwrap();
-        watch.observe(w, w.time(), out);
+        watch.after_frame(w, w.time(), out);
     }
 
     #[test]
@@ -120,6 +132,9 @@ mod tests {
         let mut w = straight_world();
         let (mut watch, mut out) = (CloseWatch::default(), Vec::new());
         // Open above the cable, descend open, hold still, close in steps.
+        // (The jaws start at home, whatever their opening: open first, unwatched.)
+        w.command_jaw(Arm::Left, pose(0.03, 0.009)).unwrap();
+        w.step(w.params().frame_dt).unwrap();
         for k in 0..10 {
             frame(
                 &mut w,
@@ -145,9 +160,10 @@ mod tests {
         assert!(began.held.is_empty() && began.t < caught.t);
         assert_eq!(caught.held.len(), 1, "one strand: {:?}", caught.held);
         assert_eq!(caught.cable.len(), w.params().cable.nodes);
-        assert!((began.jaws[0].opening - 0.00825).abs() < 1e-9);
-        // Holding still or reopening begins no new close; closing again does, after a
-        // pause as after an opening.
+        // The world before the first closing frame: the jaw still fully open.
+        assert!((began.jaws[0].opening - 0.009).abs() < 1e-9);
+        // Holding still or reopening begins no new close; closing again does, after an
+        // opening as after a pause (a paused close begins again, documented).
         frame(&mut w, &mut watch, pose(0.001, 0.0), &mut out);
         frame(&mut w, &mut watch, pose(0.001, 0.01), &mut out);
         frame(&mut w, &mut watch, pose(0.001, 0.01), &mut out);

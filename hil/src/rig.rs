@@ -276,8 +276,11 @@ impl<T: RobotTransport> Rig<T> {
             a.step(now);
         }
         while self.world_time + self.frame <= now {
+            let t = self.world_time.as_secs_f64();
             self.world_time += self.frame;
             self.couple_jaws()?;
+            self.closes
+                .before_frame(&self.world, t, &mut self.events.closes);
             self.world.step(self.frame.as_secs_f64())?;
             self.note_events();
         }
@@ -317,7 +320,8 @@ impl<T: RobotTransport> Rig<T> {
             self.events.first_a = self.incident();
         }
         let t = self.world_time.as_secs_f64();
-        self.closes.observe(&self.world, t, &mut self.events.closes);
+        self.closes
+            .after_frame(&self.world, t, &mut self.events.closes);
         for arm in Arm::BOTH {
             let (i, e) = (index(arm), self.world.events(arm));
             self.events.jaw_collision |= e.jaw_collision;

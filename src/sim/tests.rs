@@ -152,8 +152,8 @@ fn two_lockstep_runs_of_one_seed_write_identical_logs_and_replay_agrees() {
     assert!(r.transitions >= 1);
 }
 
-/// The log's jaw closes: every catch follows its jaw's start of the close, at the same
-/// world state's time or later, and names the strands held; a start names none.
+/// The log's jaw closes: every catch follows a start of its jaw's close (taken before the
+/// frame, so earlier) since its last catch, and names the strands held; a start names none.
 fn closes_are_recorded_in_pairs(log: &std::path::Path) {
     let msgs = crate::record::read(log).unwrap();
     let closes: Vec<serde_json::Value> = msgs
@@ -177,9 +177,11 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
             "caught" => {
                 assert!(!held.is_empty(), "{c}");
                 assert!(
-                    began[arm].is_some_and(|b| b <= t),
+                    began[arm].is_some_and(|b| b < t),
                     "a catch with no start: {c}"
                 );
+                // The next catch of this jaw needs a close of its own.
+                began[arm] = None;
                 caught += 1;
             }
             other => panic!("phase {other}"),
