@@ -275,7 +275,10 @@ def in_box(jaw, points, radius=2.5e-3):
 
 def node_deletion_closes(dirs):
     """Per Node Deletion jaw that caught cable: (role, strands held, the decision's action,
-    the cable at the decision's frame, the close's start and its catch) from `/hil/close`."""
+    the cable at the decision's frame, the close's start and its catch) from `/hil/close`.
+    Only each jaw's first catch after the decision counts (a later one is a close on the
+    way home). Logs from before 2026-12-18 07:00 took the start after the first closing
+    frame, so a catch in that frame had no start before it and is left out."""
     for _, t, _ in trials(dirs):
         decisions = t["/perception/decision"]
         cables = t["/hil/cable"]

@@ -18,9 +18,9 @@ pub fn run(args: ReplayArgs) -> Result<ExitCode> {
     if let Some((recorded, here)) = &r.other_kernels {
         // Not an error: the replay still says whether it agreed.
         println!(
-            "note: the log was recorded where tract ran its {} kernels, and here it runs its {here} ones; \
-             learned perception can differ in the last bits between them (TRACT_CPU_ISA=-FEATURE here, \
-             or on the recording machine, runs the same kernels on both)",
+            "note: the log was recorded where tract's instruction sets were {}, and here they are \
+             {here}; where they differ tract may run other kernels, and learned perception can then \
+             differ in the last bits (TRACT_CPU_ISA, e.g. -avx512f, edits the set tract uses)",
             recorded.as_deref().unwrap_or("(not recorded)")
         );
     }

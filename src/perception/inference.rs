@@ -41,11 +41,12 @@ pub trait Inference: Send {
 type Plan = TypedSimplePlan;
 type State = SimpleState<TypedFact, Box<dyn TypedOp>>;
 
-/// The instruction sets tract dispatches its kernels for on this machine, as tract names
+/// The instruction sets tract may dispatch its kernels for on this machine, as tract names
 /// them (`x86_64,fma,avx2,avx512f`, ...): what it probed, edited by `TRACT_CPU_ISA`. A
 /// machine with AVX-512 runs other matrix kernels than one with only AVX2, whose sums
 /// round differently in the last bits, so learned perception is bit-identical only
-/// between machines with the same set; the flight log records it for replay.
+/// where tract chose the same kernels. The set is a proxy for that choice (it also
+/// lists features no f32 kernel uses); the flight log records it for replay.
 pub fn kernel_isa() -> String {
     format!("{:?}", tract_linalg::isa::native())
 }

@@ -14,15 +14,17 @@ use super::{Grid, Keypoint, soft_argmax_at};
 /// The lower end is 40 px (15 mm), above the labels' median, because of what the jaws
 /// close on: in the HIL's record of every close (`/hil/close`, learned HL, base seeds 0
 /// and 1, 2026-12-18), a Node Deletion jaw closed on two strands (failure A; almost
-/// always a crossing, one strand stacked on the other between the fingers) in 7 % of
-/// the closes with the jaws under 15 mm apart and 2 % of those further apart. Decoding
+/// always a crossing, one strand stacked on the other between the fingers) in 11.2 % of
+/// the closes with the jaws under 15 mm apart and 3.5 % of those further apart. Decoding
 /// at least 40 px apart took the learned HL loop from 84 to 100 of 144 trials (base seeds
 /// 0–2, docs/closed-loop.md); 28 px, the previous lower end, is where it was.
 pub const PULL_HOLD_PX: (f64, f64) = (40.0, 110.0);
 
 /// p̂_pull and p̂_hold from the pull and hold maps (Sec. IV-B: "the means of the four
 /// heatmap outputs"), chosen together: BRUCE's pull and hold are the two points of one
-/// Node Deletion, so the pair must be spaced as the labels are ([`PULL_HOLD_PX`]).
+/// Node Deletion, so the pair must be spaced as the loop needs ([`PULL_HOLD_PX`]: the
+/// jaws' own clearance, and since 2026-12-18 further than most labels, away from the
+/// crossing).
 ///
 /// Taking each map's own peak put pull and hold on the same crossing of the dense knot
 /// (under 15 px apart in 27 of 79 held-out states of seed 900) and the jaws collided.
