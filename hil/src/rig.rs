@@ -59,6 +59,11 @@ impl Mount {
     pub fn direction_to_world(&self, v: &Vector3<f64>) -> Vector3<f64> {
         self.base_in_world.rotation * v
     }
+
+    /// A world direction in the base frame.
+    pub fn direction_to_base(&self, v: &Vector3<f64>) -> Vector3<f64> {
+        self.base_in_world.rotation.inverse_transform_vector(v)
+    }
 }
 
 /// The tip opening (m) of a jaw angle (rad): two fingers of `finger_length` hinged at
@@ -283,6 +288,11 @@ impl<T: RobotTransport> Rig<T> {
                 .before_frame(&self.world, t, &mut self.events.closes);
             self.world.step(self.frame.as_secs_f64())?;
             self.note_events();
+            for arm in Arm::BOTH {
+                let i = index(arm);
+                let f = self.world.contact_force(arm);
+                self.arms[i].set_contact_force(self.mounts[i].direction_to_base(&f));
+            }
         }
         Ok(())
     }

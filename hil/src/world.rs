@@ -4,7 +4,7 @@
 use crate::cable::gripper::{Jaw, JawGeometry, JawPose};
 use crate::cable::{BoxWalls, Cable, CableError, CableParams, Collider};
 use crate::knots::{KnotClass, Tier, TierError};
-use nalgebra::{Point2, Point3};
+use nalgebra::{Point2, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 /// Which arm (the paper's left and right PSM).
@@ -167,6 +167,8 @@ pub struct World {
     /// Explicit kinematic pins (knot dressing), separate from what the jaws hold.
     pins: Vec<Option<Point3<f64>>>,
     slip_count: u64,
+    /// Mean force the cable exerted on each jaw's fingers over the last step (N, world frame).
+    contact_force: [Vector3<f64>; 2],
     /// Scratch: the held runs of one jaw and which way each slides (preallocated, no allocation while stepping).
     runs: Vec<(usize, usize, Option<bool>)>,
 }
@@ -216,6 +218,7 @@ impl World {
             colliders: Vec::with_capacity(4),
             pins: vec![None; nodes],
             slip_count: 0,
+            contact_force: [Vector3::zeros(); 2],
             runs: Vec::with_capacity(8),
         }
     }
@@ -325,6 +328,7 @@ impl World {
         let h = dt / total as f64;
         let starts = [*self.jaws[0].pose(), *self.jaws[1].pose()];
         let mut k = 0;
+        let mut force = [Vector3::zeros(); 2];
         for _ in 0..frames {
             // Margin: how far two strands can close in on each other before the next
             // rebuild (3 × the fastest node's travel per frame, at least 1 mm).
@@ -349,9 +353,15 @@ impl World {
                     }
                 }
                 self.cable.substep(h, &self.colliders);
+                // Reaction: the fingers feel the opposite of what they pushed into the cable.
+                let push = &self.cable.collider_push;
+                for (a, f) in force.iter_mut().enumerate() {
+                    *f -= (push[2 * a] + push[2 * a + 1]) / (h * h);
+                }
             }
             self.slip_overloaded_grips();
         }
+        self.contact_force = force.map(|f| f / total as f64);
         self.time += dt;
         self.update_events();
         Ok(())
@@ -423,6 +433,14 @@ impl World {
             });
             self.slip_count += (before - jaw.held.len()) as u64;
         }
+    }
+
+    /// The mean force the cable exerted on `arm`'s fingers over the last [`World::step`]
+    /// (N, world frame): what a force sensor at the wrist would read of the cable,
+    /// without gravity or the arm's own dynamics. A jaw that presses a strand into the
+    /// table reads it pushing up; a jaw dragging cable reads the drag.
+    pub fn contact_force(&self, arm: Arm) -> Vector3<f64> {
+        self.contact_force[arm.index()]
     }
 
     /// How many times a grip has given way since the world was made: slid one segment,
@@ -660,5 +678,47 @@ mod tests {
             "two strands squeezed in the jaw moved only {dense} m"
         );
         assert!(single < 0.002, "a single strand straddled moved {single} m");
+    }
+
+    /// The fingers feel the cable: nothing in free air, next to nothing while the open
+    /// jaw straddles a strand, and the strand pushing up (about a newton) when a finger
+    /// lands on it and presses it into the table.
+    #[test]
+    fn a_finger_landing_on_a_strand_feels_it_push_up() {
+        let params = WorldParams::default();
+        let yaw = std::f64::consts::FRAC_PI_2; // closing axis across the cable (along y)
+        let top = 2.0 * params.cable.radius; // the strand's crest above the table
+        // Descends at 20 mm/s from 20 mm to the table, 5.9 mm open, its middle `y` from
+        // the cable; returns (tip height, vertical force) of every frame.
+        let descend = |y: f64| {
+            let mut w = World::with_cable(params, &cable(&params, None)).unwrap();
+            w.command_jaw(Arm::Left, jaw_at(0.0, y, 0.02, yaw, 0.0059))
+                .unwrap();
+            w.step(0.5).unwrap();
+            let mut out = Vec::new();
+            for k in 1..=60 {
+                let z = 0.02 * (1.0 - k as f64 / 60.0);
+                w.command_jaw(Arm::Left, jaw_at(0.0, y, z, yaw, 0.0059))
+                    .unwrap();
+                w.step(1.0 / 60.0).unwrap();
+                out.push((z, w.contact_force(Arm::Left).z));
+            }
+            out
+        };
+        assert!(descend(0.03).iter().all(|&(_, f)| f == 0.0));
+        // Straddled: the strand passes between the fingers until it wedges in the V
+        // near the tip (the gap there is one diameter).
+        let straddle = descend(0.0);
+        let most = straddle.iter().filter(|s| s.0 > 0.001).map(|s| s.1.abs());
+        assert!(most.fold(0.0, f64::max) < 0.05, "{straddle:?}");
+        // A finger (1.5 mm thick, from 2.95 mm) over the strand's crest: felt within a
+        // frame (0.33 mm) of touching it.
+        let landing = descend(0.0042);
+        let first = landing.iter().find(|s| s.1 > 0.1).unwrap();
+        assert!(first.0 < top && first.0 > top - 0.0007, "{landing:?}");
+        assert!(
+            landing.iter().map(|s| s.1).fold(0.0, f64::max) > 0.5,
+            "{landing:?}"
+        );
     }
 }

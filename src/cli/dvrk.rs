@@ -1,7 +1,8 @@
 //! `untangle dvrk status --listen 127.0.0.1:48051 [--timeout 2] [--json]`: bring-up
 //! diagnostics for a real or simulated arm. Waits for the streamer's state datagrams on
-//! the address its config sends to, and prints the decoded operating state, joints and
-//! pose; exits non-zero with a clear message when nothing arrives or nothing decodes.
+//! the address its config sends to, and prints the decoded operating state, joints, pose
+//! and the force on the tool; exits non-zero with a clear message when nothing arrives or
+//! nothing decodes.
 
 use anyhow::{Result, bail};
 use clap::{Args, Subcommand};
@@ -57,6 +58,7 @@ impl Seen {
         st.measured_cp = s.measured_cp.or(st.measured_cp.take());
         st.measured_js = s.measured_js.or(st.measured_js.take());
         st.jaw_measured_js = s.jaw_measured_js.or(st.jaw_measured_js.take());
+        st.body_measured_cf = s.body_measured_cf.or(st.body_measured_cf.take());
         st.operating_state = s.operating_state.or(st.operating_state);
     }
     fn has_motion_state(&self) -> bool {
@@ -112,7 +114,7 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
             Ok(s) if !s.carries_state() => {
                 seen.undecodable += 1;
                 seen.last_error = Some(format!(
-                    "an object with none of measured_cp, measured_js, jaw/measured_js, operating_state (from {from})"
+                    "an object with none of measured_cp, measured_js, jaw/measured_js, body/measured_cf, operating_state (from {from})"
                 ));
             }
             Ok(s) => {
@@ -165,6 +167,8 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
             "translation": c.position.translation,
         })
     });
+    // The force part of the wrench: what the grasp's contact stop reads.
+    let force = st.body_measured_cf.as_ref().and_then(|c| c.valid_force());
     let report = json!({
         "source": seen.source.map(|s| s.to_string()),
         "datagrams": seen.decoded,
@@ -173,6 +177,7 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
         "joints": joints,
         "jaw": jaw,
         "pose": pose,
+        "force": force,
     });
     if args.json {
         println!("{report}");
@@ -218,6 +223,15 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
             for r in c.position.rotation {
                 println!("  [{:>8.5} {:>8.5} {:>8.5}]", r[0], r[1], r[2]);
             }
+        }
+        match force {
+            Some(f) => println!(
+                "force on the tool: [{:.4}, {:.4}, {:.4}] N",
+                f[0], f[1], f[2]
+            ),
+            None => println!(
+                "force on the tool: not reported (add body/measured_cf to the streamer's read-commands: a grasp's descent stops on contact only with it)"
+            ),
         }
     }
     Ok(ExitCode::SUCCESS)

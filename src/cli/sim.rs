@@ -112,6 +112,11 @@ pub struct SimArgs {
     /// off, the grasps as LOKI gave them).
     #[arg(long, value_name = "PX", default_value_t = 0.0)]
     grasp_clearance: f64,
+    /// A grasp's descent stops where the force on the tool (`body/measured_cf`) changes
+    /// by N newtons (`0`: off, every descent to the grasp height; default
+    /// `motion::plan::CONTACT_STOP_N`).
+    #[arg(long, value_name = "N")]
+    contact_stop: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -280,6 +285,13 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         PullArmMode::Auto => PullArm::Auto,
     };
     setup.planner.reidemeister_max_px = args.reidemeister_max_px;
+    match args.contact_stop {
+        Some(n) if !(n.is_finite() && n >= 0.0) => {
+            anyhow::bail!("--contact-stop {n}: must be a force of 0 N (off) or more")
+        }
+        Some(n) => setup.motion.contact_stop_n = (n > 0.0).then_some(n),
+        None => {}
+    }
     setup
         .planner
         .validate()

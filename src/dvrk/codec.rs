@@ -84,6 +84,31 @@ pub struct JointState {
     pub velocity: Option<Floats>,
 }
 
+/// `prmForceCartesianGet` (`body/measured_cf`): the wrench on the tool, force then
+/// torque (N, N·m), in the arm's base frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ForceCartesianGet {
+    #[serde(rename = "AutomaticTimestamp", default)]
+    pub automatic_timestamp: bool,
+    #[serde(rename = "Force", default)]
+    pub force: Option<HVec<f64, 6>>,
+    #[serde(rename = "Timestamp", default)]
+    pub timestamp: f64,
+    #[serde(rename = "Valid", default = "yes")]
+    pub valid: bool,
+}
+
+impl ForceCartesianGet {
+    /// The force part, when the reading is valid and has one.
+    pub fn valid_force(&self) -> Option<[f64; 3]> {
+        let f = self.force.as_ref().filter(|_| self.valid)?;
+        match f.as_slice() {
+            [x, y, z, ..] => Some([*x, *y, *z]),
+            _ => None,
+        }
+    }
+}
+
 /// `prmOperatingState::State`.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum OpState {
@@ -121,6 +146,12 @@ pub struct StateDatagram {
         default
     )]
     pub jaw_measured_js: Option<JointState>,
+    #[serde(
+        rename = "body/measured_cf",
+        skip_serializing_if = "Option::is_none",
+        default
+    )]
+    pub body_measured_cf: Option<ForceCartesianGet>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub operating_state: Option<OperatingState>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -134,6 +165,7 @@ impl StateDatagram {
         self.measured_cp.is_some()
             || self.measured_js.is_some()
             || self.jaw_measured_js.is_some()
+            || self.body_measured_cf.is_some()
             || self.operating_state.is_some()
     }
 }
@@ -272,6 +304,30 @@ mod tests {
         let mut buf = [0u8; MAX_DATAGRAM];
         let n = encode(&s, &mut buf).unwrap();
         same_json(&buf[..n], STATE);
+    }
+
+    #[test]
+    fn the_wrench_decodes_with_every_member_the_dvrk_sends() {
+        let s = decode_state(
+            br#"{"body/measured_cf":{"AutomaticTimestamp":false,"Force":[0.1,-0.2,1.5,0.0,0.01,0.0],"Mask":[true,true,true,true,true,true],"MovingFrame":"PSM1","ReferenceFrame":"PSM1_base","Timestamp":4.5,"Valid":true}}"#,
+        )
+        .unwrap();
+        assert!(s.carries_state());
+        let cf = s.body_measured_cf.unwrap();
+        assert_eq!(cf.valid_force(), Some([0.1, -0.2, 1.5]));
+        for unusable in [
+            r#"{"body/measured_cf":{"Force":[0.1,0.2,0.3],"Valid":false}}"#,
+            r#"{"body/measured_cf":{"Force":[0.1,0.2],"Valid":true}}"#,
+            r#"{"body/measured_cf":{"Force":null,"Valid":true}}"#,
+        ] {
+            let s = decode_state(unusable.as_bytes()).unwrap();
+            assert_eq!(
+                s.body_measured_cf.unwrap().valid_force(),
+                None,
+                "{unusable}"
+            );
+        }
+        assert!(decode_state(br#"{"body/measured_cf":{"Force":[1,2,3,4,5,6,7]}}"#).is_err());
     }
 
     #[test]

@@ -13,6 +13,7 @@ use super::codec::{
 use super::pins::{EStop, EStopReading, EnableOutput};
 use super::safety::Flags;
 use super::transport::{ArmPort, Link};
+use crate::motion::guard::{GuardEvent, GuardState};
 use crate::motion::trajectory::{Setpoint, Trajectory};
 use crossbeam_channel::{Receiver, Sender};
 use embedded_hal::digital::{InputPin, OutputPin};
@@ -41,8 +42,11 @@ struct Arm<L: Link> {
     op: Option<OperatingState>,
     measured: Option<Setpoint>,
     last_feedback: Option<Duration>,
+    /// The latest force on the tool (`body/measured_cf`, base frame, N).
+    force: Option<Vector3<f64>>,
     setpoint: Option<Setpoint>,
-    trajectory: Option<(Trajectory, Duration, Setpoint)>,
+    /// The trajectory, when it began, from where, and its contact guard's state.
+    trajectory: Option<(Trajectory, Duration, Setpoint, GuardState)>,
     flags: Flags,
     flagged_this_trajectory: bool,
 }
@@ -53,10 +57,14 @@ fn merge_feedback(
     now: Duration,
     op: &mut Option<OperatingState>,
     measured: &mut Option<Setpoint>,
+    force: &mut Option<Vector3<f64>>,
     last: &mut Option<Duration>,
 ) {
     if let Some(o) = s.operating_state {
         *op = Some(o);
+    }
+    if let Some(cf) = &s.body_measured_cf {
+        *force = cf.valid_force().map(Vector3::from);
     }
     let jaw = s
         .jaw_measured_js
@@ -166,6 +174,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
             home_acked: false,
             op: None,
             measured: None,
+            force: None,
             last_feedback: None,
             setpoint: None,
             trajectory: None,
@@ -270,10 +279,11 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 port,
                 op,
                 measured,
+                force,
                 last_feedback,
                 ..
             } = arm;
-            port.poll(|s| merge_feedback(s, now, op, measured, last_feedback));
+            port.poll(|s| merge_feedback(s, now, op, measured, force, last_feedback));
         }
         // 4. Bring-up, deadman and the arms' own faults.
         for i in 0..2 {
@@ -351,7 +361,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 let arm = &mut self.arms[id.index()];
                 match (arm.phase, arm.setpoint) {
                     (Phase::Ready, Some(sp)) => {
-                        arm.trajectory = Some((traj, now, sp));
+                        arm.trajectory = Some((traj, now, sp, GuardState::default()));
                         arm.flagged_this_trajectory = false;
                     }
                     _ => self.emit(Event::Refused(Refusal::NotReady(id))),
@@ -451,8 +461,20 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
         let (Phase::Ready, Some(prev)) = (arm.phase, arm.setpoint) else {
             return Ok(());
         };
-        let (target, done) = match &arm.trajectory {
-            Some((traj, start, from)) => traj.sample(from, (now - *start).as_secs_f64()),
+        let mut guard_event = None;
+        let (target, done) = match &mut arm.trajectory {
+            Some((traj, start, from, guard_state)) => {
+                let (planned, segment) = traj.sample_segment(from, (now - *start).as_secs_f64());
+                let target = match &traj.guard {
+                    Some(g) => {
+                        let (target, e) = guard_state.apply(g, segment, &prev, planned, arm.force);
+                        guard_event = e;
+                        target
+                    }
+                    None => planned,
+                };
+                (target, segment.is_none())
+            }
             None => (prev, false),
         };
         let (out, flags) = limits
@@ -479,6 +501,11 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
         }
         if first_flag {
             self.emit(Event::Clamped(id, flags));
+        }
+        match guard_event {
+            Some(GuardEvent::Contact { floor_m }) => self.emit(Event::ContactStop(id, floor_m)),
+            Some(GuardEvent::Blind) => self.emit(Event::GuardBlind(id)),
+            None => {}
         }
         if finished {
             self.emit(Event::TrajectoryDone(id));

@@ -79,6 +79,12 @@ pub enum Event {
     TrajectoryDone(ArmId),
     /// The first clamp of a trajectory (the status carries the running flags).
     Clamped(ArmId, Flags),
+    /// A grasp's descent stopped on contact, the tip this high along the table's normal
+    /// (m, base frame; `motion::guard`).
+    ContactStop(ArmId, f64),
+    /// A guarded descent began with no force reading: the arm streams no
+    /// `body/measured_cf`, so it descends to the planned height.
+    GuardBlind(ArmId),
     Faulted(Fault),
     FaultReset,
     Refused(Refusal),

@@ -7,6 +7,7 @@ use super::servo::*;
 use super::transport::{ArmPort, PortOptions, UdpLink};
 use crate::alloc_count;
 use crate::clock::{Clock, MonotonicClock, VirtualClock};
+use crate::motion::guard::ContactGuard;
 use crate::motion::trajectory::{Segment, Setpoint, Trajectory, Trapezoid};
 use nalgebra::Vector3;
 use std::net::SocketAddr;
@@ -219,6 +220,76 @@ fn the_servo_tick_allocates_nothing() {
     }
     assert!(rig.events().contains(&Event::TrajectoryDone(ArmId::Psm2)));
     assert_eq!(allocs, 0, "{allocs} allocations in {ticks} ticks");
+}
+
+/// A descent in segment 1 of a trajectory guarded along the base's z; the HIL arm reports
+/// a contact force once its tip is more than `touch_below` under the start (None: never).
+/// Returns the servo's events, the start's height and how far below it the setpoint went.
+fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
+    let mut rig = Rig::new();
+    rig.bring_up();
+    let start = rig.servo.setpoint(ArmId::Psm1).unwrap();
+    let mut traj = Trajectory::default();
+    let mut down = start;
+    down.translation.z -= 0.02;
+    for (target, seconds) in [(start, 0.2), (down, 1.0), (down, 0.2), (start, 1.0)] {
+        traj.segments
+            .push(Segment {
+                target,
+                profile: Trapezoid::fit(2.0 / seconds, 20.0, seconds),
+            })
+            .unwrap();
+    }
+    traj.guard = Some(ContactGuard {
+        segment: 1,
+        up: Vector3::z(),
+        stop_force_n: 0.1,
+    });
+    rig.handle
+        .requests
+        .send(Request::Follow(ArmId::Psm1, traj))
+        .unwrap();
+    let (mut events, mut lowest) = (Vec::new(), 0.0f64);
+    for _ in 0..3000 {
+        let depth = start.translation.z - rig.arms[0].psm().tool_pose().translation.z;
+        let touching = touch_below.is_some_and(|d| depth > d);
+        // A bias the guard must not mistake for contact, plus the cable pushing up.
+        let f = Vector3::new(0.2, -0.1, if touching { 0.6 } else { 0.0 });
+        rig.arms[0].set_contact_force(f);
+        rig.step();
+        let z = rig.servo.setpoint(ArmId::Psm1).unwrap().translation.z;
+        lowest = lowest.max(start.translation.z - z);
+        events.extend(rig.events());
+        if events.contains(&Event::TrajectoryDone(ArmId::Psm1)) {
+            return (events, start.translation.z, lowest);
+        }
+    }
+    panic!("the guarded trajectory never finished: {events:?}");
+}
+
+/// The servo stops a guarded descent where the arm streams a contact force
+/// (`body/measured_cf` over the HIL's wire), and follows the plan when none comes.
+#[test]
+fn a_guarded_descent_stops_where_the_arm_feels_contact() {
+    let (events, _, lowest) = guarded_descent(None);
+    assert!((lowest - 0.02).abs() < 1e-9, "{lowest}");
+    assert!(
+        !events.iter().any(|e| matches!(e, Event::ContactStop(..))),
+        "{events:?}"
+    );
+    let (events, start_z, lowest) = guarded_descent(Some(0.008));
+    let stops: Vec<f64> = events
+        .iter()
+        .filter_map(|e| match e {
+            Event::ContactStop(ArmId::Psm1, h) => Some(*h),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(stops.len(), 1, "{events:?}");
+    // Felt a few ticks after the tip passed 8 mm (the arm's lag and the state period).
+    assert!(lowest > 0.008 && lowest < 0.0095, "stopped {lowest} m down");
+    assert!((stops[0] - (start_z - lowest)).abs() < 1e-9, "{stops:?}");
+    assert!(!events.iter().any(|e| matches!(e, Event::Faulted(_))));
 }
 
 /// A scripted arm on a raw pipe: sends exactly the state we choose, records commands.

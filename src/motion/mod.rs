@@ -4,7 +4,9 @@
 //! - [`calib`]: pixel → arm-base calibration on the table plane (fit, residuals, TOML).
 //! - [`trajectory`]: setpoints, trapezoidal profiles, fixed-capacity trajectories.
 //! - [`plan`]: action tuple → waypoints (30° approach, grasp, lift, move, rotate, release, home).
+//! - [`guard`]: the grasp's descent stops where the tool first touches the cable.
 
 pub mod calib;
+pub mod guard;
 pub mod plan;
 pub mod trajectory;

@@ -10,6 +10,7 @@
 //! 15 s for its two actions).
 
 use super::calib::ArmCalibration;
+use super::guard::ContactGuard;
 use super::trajectory::{MAX_SEGMENTS, Segment, Setpoint, Trajectory, Trapezoid, WorkspaceBox};
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -97,6 +98,9 @@ pub struct MotionConfig {
     pub max_angular_accel: f64,
     pub max_jaw_speed: f64,
     pub max_jaw_accel: f64,
+    /// The grasp's descent stops where the force on the tool changes by this much (N;
+    /// [`super::guard`]); `None`: every descent goes to `grasp_height_m`.
+    pub contact_stop_n: Option<f64>,
     pub durations: Durations,
 }
 
@@ -116,10 +120,16 @@ impl Default for MotionConfig {
             max_angular_accel: 10.0,
             max_jaw_speed: 4.0,
             max_jaw_accel: 20.0,
+            contact_stop_n: Some(CONTACT_STOP_N),
             durations: Durations::default(),
         }
     }
 }
+
+/// The contact force that stops a grasp's descent (N): what a finger landing on a strand
+/// reads within a frame (the HIL test `a_finger_landing_on_a_strand_feels_it_push_up`), 6× what
+/// the open jaw reads as a straddled strand wedges near the tip.
+pub const CONTACT_STOP_N: f64 = 0.1;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PlanError {
@@ -225,7 +235,33 @@ pub fn plan_action_for(
 ) -> Result<Planned, PlanError> {
     let w = waypoints(a, arm, cfg)?;
     let fastest = phase_times(&w, &arm.home, cfg);
-    schedule(&w, &arm.home, cfg, &fastest, duration)
+    guarded(
+        schedule(&w, &arm.home, cfg, &fastest, duration)?,
+        a,
+        arm,
+        cfg,
+    )
+}
+
+/// The segment of the waypoints that descends onto the grasp (pre-grasp → grasp).
+const DESCENT: usize = 1;
+
+/// Adds the contact guard of `cfg` to the descent of action `a`'s trajectory.
+fn guarded(
+    mut p: Planned,
+    a: &ActionTuple,
+    arm: &ArmSetup<'_>,
+    cfg: &MotionConfig,
+) -> Result<Planned, PlanError> {
+    if let Some(stop_force_n) = cfg.contact_stop_n {
+        let (_, table) = table_frame(arm.calib, a.x, a.y)?;
+        p.trajectory.guard = Some(ContactGuard {
+            segment: DESCENT,
+            up: table.up.into_inner(),
+            stop_force_n,
+        });
+    }
+    Ok(p)
 }
 
 /// Plans both arms of a bilateral action (Eq. 2) on one clock: each phase (approach,
@@ -237,7 +273,7 @@ pub fn plan_bilateral(
     cfg: &MotionConfig,
     duration: f64,
 ) -> Result<[Option<Planned>; 2], PlanError> {
-    let mut plans: [Option<(Waypoints, Setpoint)>; 2] = [None, None];
+    let mut plans: [Option<(Waypoints, &ActionTuple, &ArmSetup<'_>)>; 2] = [None, None];
     let mut common = [0.0f64; PHASES];
     for (slot, act) in plans.iter_mut().zip(actions) {
         if let Some((a, arm)) = act {
@@ -245,13 +281,14 @@ pub fn plan_bilateral(
             for (c, t) in common.iter_mut().zip(phase_times(&w, &arm.home, cfg)) {
                 *c = c.max(t);
             }
-            *slot = Some((w, arm.home));
+            *slot = Some((w, a, arm));
         }
     }
     let mut out = [None, None];
     for (o, p) in out.iter_mut().zip(plans) {
-        if let Some((w, home)) = p {
-            *o = Some(schedule(&w, &home, cfg, &common, duration)?);
+        if let Some((w, a, arm)) = p {
+            let planned = schedule(&w, &arm.home, cfg, &common, duration)?;
+            *o = Some(guarded(planned, a, arm, cfg)?);
         }
     }
     Ok(out)

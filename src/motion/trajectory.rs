@@ -2,6 +2,7 @@
 //! time-scaled by a trapezoidal velocity profile. Sampling allocates nothing, so the
 //! servo tick can interpolate with it.
 
+use super::guard::ContactGuard;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Most segments in one arm's trajectory (an action uses about a dozen).
@@ -135,10 +136,12 @@ pub struct Segment {
 }
 
 /// A trajectory for one arm: segments executed in order from wherever the arm is when
-/// it starts (the servo loop passes its current setpoint as `start`).
+/// it starts (the servo loop passes its current setpoint as `start`), optionally with a
+/// descent that stops on contact.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct Trajectory {
     pub segments: heapless::Vec<Segment, MAX_SEGMENTS>,
+    pub guard: Option<ContactGuard>,
 }
 
 impl Trajectory {
@@ -148,17 +151,24 @@ impl Trajectory {
 
     /// The setpoint at `t` seconds after the start, and whether the trajectory is over.
     pub fn sample(&self, start: &Setpoint, t: f64) -> (Setpoint, bool) {
+        let (s, segment) = self.sample_segment(start, t);
+        (s, segment.is_none())
+    }
+
+    /// The setpoint at `t` seconds after the start and the segment it lies in (`None`
+    /// once the trajectory is over).
+    pub fn sample_segment(&self, start: &Setpoint, t: f64) -> (Setpoint, Option<usize>) {
         let mut from = *start;
         let mut t0 = 0.0;
-        for seg in &self.segments {
+        for (k, seg) in self.segments.iter().enumerate() {
             let d = seg.profile.duration;
             if t < t0 + d {
-                return (from.lerp(&seg.target, seg.profile.s(t - t0)), false);
+                return (from.lerp(&seg.target, seg.profile.s(t - t0)), Some(k));
             }
             t0 += d;
             from = seg.target;
         }
-        (from, true)
+        (from, None)
     }
 }
 
@@ -222,6 +232,9 @@ mod tests {
         assert_eq!(traj.duration(), 2.0);
         let (mid, done) = traj.sample(&start, 0.5);
         assert!(!done && (mid.translation.x - 0.005).abs() < 1e-12);
+        assert_eq!(traj.sample_segment(&start, 0.5).1, Some(0));
+        assert_eq!(traj.sample_segment(&start, 1.5).1, Some(1));
+        assert_eq!(traj.sample_segment(&start, 2.0).1, None);
         let (mid2, _) = traj.sample(&start, 1.5);
         assert!((mid2.translation.y - 0.01).abs() < 1e-12 && (mid2.jaw - 0.5).abs() < 1e-12);
         let (end, done) = traj.sample(&start, 5.0);

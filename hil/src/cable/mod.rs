@@ -111,7 +111,13 @@ pub struct Cable {
     /// Radius used for self-contact: the cable's, except while knot dressing inflates
     /// a compact template from a smaller radius.
     pub(crate) contact_radius: f64,
+    /// What each collider of the last substep pushed into the cable: Σ m·Δx over its
+    /// contacts and iterations (kg·m; the force on the collider is −this / h²).
+    pub(crate) collider_push: [Vector3<f64>; MAX_COLLIDERS],
 }
+
+/// Colliders one substep takes: two fingers per jaw, two jaws.
+pub const MAX_COLLIDERS: usize = 4;
 
 /// A cable that cannot be built from the given parameters or curve.
 #[derive(Debug, thiserror::Error, PartialEq)]
@@ -187,6 +193,7 @@ impl Cable {
             lambda_s: vec![0.0; n - 1],
             lambda_b: vec![Vector3::zeros(); n],
             contact_radius: params.radius,
+            collider_push: [Vector3::zeros(); MAX_COLLIDERS],
         })
     }
 

@@ -69,6 +69,7 @@ impl Cable {
                 }
             }
         }
+        self.collider_push = [Vector3::zeros(); super::MAX_COLLIDERS];
         let alpha_s = p.stretch_compliance / (h * h);
         let alpha_b = p.bend_compliance / (h * h);
         // XPBD multipliers accumulate over the iterations of one substep (preallocated).
@@ -204,7 +205,8 @@ impl Cable {
             if self.w(i) == 0.0 {
                 continue;
             }
-            for col in colliders {
+            let m = 1.0 / self.inv_mass[i];
+            for (c, col) in colliders.iter().enumerate() {
                 // Cheap reject: farther than the finger's reach from its reference point.
                 if (self.x[i] - col.centre).norm_squared() > col.reach2 {
                     continue;
@@ -212,12 +214,18 @@ impl Cable {
                 let (sd, nrm) = col.signed_distance(&self.x[i]);
                 if sd < r {
                     let pen = r - sd;
-                    self.x[i] += nrm * pen;
+                    let mut push = nrm * pen;
+                    self.x[i] += push;
                     let slip = (self.x[i] - self.x_prev[i]) - col.motion;
                     let tangential = slip - nrm * nrm.dot(&slip);
                     let tl = tangential.norm();
                     if tl > 1e-15 {
-                        self.x[i] -= tangential * (col.mu * pen / tl).min(1.0);
+                        let drag = tangential * (col.mu * pen / tl).min(1.0);
+                        self.x[i] -= drag;
+                        push -= drag;
+                    }
+                    if let Some(total) = self.collider_push.get_mut(c) {
+                        *total += push * m;
                     }
                 }
             }

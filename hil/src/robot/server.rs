@@ -7,6 +7,7 @@ use super::kinematics::JOINTS;
 use super::link::RobotTransport;
 use super::psm::{OperatingState, PsmParams, SimPsm};
 use super::wire::{self, MAX_DATAGRAM, Snapshot, WireError};
+use nalgebra::Vector3;
 use std::net::SocketAddr;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -60,6 +61,8 @@ pub struct ArmServer<T: RobotTransport> {
     next_publish: Duration,
     last_state: OperatingState,
     prev: Option<(Duration, [f64; JOINTS], f64)>,
+    /// The force the cable exerts on the tool, base frame (N), as the world last set it.
+    contact_force: Vector3<f64>,
     pub counters: ServerCounters,
 }
 
@@ -77,6 +80,7 @@ impl<T: RobotTransport> ArmServer<T> {
             next_publish: Duration::ZERO,
             last_state,
             prev: None,
+            contact_force: Vector3::zeros(),
             counters: ServerCounters::default(),
         }
     }
@@ -84,6 +88,12 @@ impl<T: RobotTransport> ArmServer<T> {
     /// The simulated arm: its tool pose and jaw angle are the seam for the cable world.
     pub fn psm(&self) -> &SimPsm {
         &self.psm
+    }
+
+    /// Sets the force the environment exerts on the tool (base frame, N), which the arm
+    /// reports as `body/measured_cf` (a perfect wrist sensor: no noise, bias or lag).
+    pub fn set_contact_force(&mut self, force: Vector3<f64>) {
+        self.contact_force = force;
     }
 
     pub fn transport(&self) -> &T {
@@ -188,6 +198,10 @@ impl<T: RobotTransport> ArmServer<T> {
             jaw,
             jaw_velocity: jawd,
             jaw_setpoint: self.psm.jaw_setpoint(),
+            wrench: {
+                let f = self.contact_force;
+                [f.x, f.y, f.z, 0.0, 0.0, 0.0]
+            },
             operating_state: self.psm.operating_state(),
         };
         let seq = self.options.sequence.then_some(&mut self.tx_seq);

@@ -192,6 +192,21 @@ fn js_json(names: &[&str], pos: &[f64], vel: Option<&[f64]>, t: f64) -> Value {
     })
 }
 
+/// `body/measured_cf` as the dVRK serialises `prmForceCartesianGet`: the wrench the
+/// environment exerts on the tool, force then torque, in the base frame (N, N·m).
+fn cf_json(wrench: &[f64; 6], arm: &str, t: f64) -> Value {
+    let f: Vec<f64> = wrench.iter().map(|&x| q(x)).collect();
+    json!({
+        "AutomaticTimestamp": false,
+        "Force": f,
+        "Mask": [true, true, true, true, true, true],
+        "MovingFrame": arm,
+        "ReferenceFrame": format!("{arm}_base"),
+        "Timestamp": q(t),
+        "Valid": true
+    })
+}
+
 /// `operating_state` as the dVRK serialises `prmOperatingState`.
 pub fn operating_state_json(s: &OperatingState, t: f64) -> Value {
     json!({
@@ -216,6 +231,8 @@ pub struct Snapshot<'a> {
     pub jaw: f64,
     pub jaw_velocity: f64,
     pub jaw_setpoint: f64,
+    /// The wrench on the tool (`body/measured_cf`): what the cable pushes on the fingers.
+    pub wrench: [f64; 6],
     pub operating_state: OperatingState,
 }
 
@@ -245,6 +262,7 @@ pub fn encode_state(
                     js_json(&["jaw"], &[snap.jaw], Some(&[snap.jaw_velocity]), snap.time)
                 }
                 "jaw/setpoint_js" => js_json(&["jaw"], &[snap.jaw_setpoint], None, snap.time),
+                "body/measured_cf" => cf_json(&snap.wrench, snap.arm, snap.time),
                 // "operating_state" (config validation allows nothing else).
                 _ => operating_state_json(&snap.operating_state, snap.time),
             };
@@ -345,7 +363,7 @@ mod tests {
     }
 
     #[test]
-    fn a_full_state_fits_one_datagram_under_1kb() {
+    fn a_full_state_is_split_into_datagrams_under_1kb() {
         let c = config();
         let pose = crate::robot::kinematics::forward(&[
             0.123456789,
@@ -366,6 +384,7 @@ mod tests {
             jaw: 0.7654321,
             jaw_velocity: -0.1234567,
             jaw_setpoint: 0.5,
+            wrench: [0.1234567, -0.25, 1.5, 0.0, 0.0, 0.0],
             operating_state: OperatingState {
                 state: OpState::Enabled,
                 is_homed: true,
@@ -374,12 +393,25 @@ mod tests {
         };
         let mut seq = 41;
         let grams = encode_state(&snap, &c, Some(&mut seq));
-        assert_eq!(grams.len(), 1, "{}", String::from_utf8_lossy(&grams[0]));
-        assert!(grams[0].len() <= MAX_DATAGRAM, "{} bytes", grams[0].len());
-        assert_eq!(seq, 42);
-        let v: Value = serde_json::from_slice(&grams[0]).unwrap();
-        assert_eq!(v["measured_cp"]["ReferenceFrame"], "PSM1_base");
-        assert_eq!(v["operating_state"]["State"], "ENABLED");
-        assert_eq!(v["seq"], 42);
+        // With the wrench the sample config's state no longer fits 1 KB: it is split
+        // between whole members, each datagram numbered.
+        assert_eq!(grams.len(), 2);
+        let mut members = Map::new();
+        for (k, g) in grams.iter().enumerate() {
+            assert!(g.len() <= MAX_DATAGRAM, "{} bytes", g.len());
+            let Value::Object(m) = serde_json::from_slice(g).unwrap() else {
+                panic!("not an object")
+            };
+            assert_eq!(m["seq"], 42 + k as u64);
+            members.extend(m.into_iter().filter(|(name, _)| name != "seq"));
+        }
+        assert_eq!(seq, 43);
+        assert_eq!(members.len(), c.read_commands.len());
+        assert_eq!(members["measured_cp"]["ReferenceFrame"], "PSM1_base");
+        assert_eq!(members["operating_state"]["State"], "ENABLED");
+        let cf = &members["body/measured_cf"];
+        assert_eq!(cf["Force"][0], 0.123457);
+        assert_eq!(cf["Force"][2], 1.5);
+        assert_eq!(cf["ReferenceFrame"], "PSM1_base");
     }
 }
