@@ -26,7 +26,8 @@ directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
   close from its grasp point (and along its closing axis), its yaw error, how far the
   held nodes moved between the frame and the start of the close and during the close,
   whether each held strand was inside the jaw's box (the jaw as it began to close) at
-  the frame and at the start, whether the held strands lay one on the other, how far
+  the frame and at the start, the tip's height as it began to close (above the 2 mm grasp
+  height: the descent stopped on contact), whether the held strands lay one on the other, how far
   apart the two jaws were (and the two-strand rate by that), and how far the cable far
   from both jaws (60 mm or more) moved: its drift while settling.
 
@@ -315,6 +316,9 @@ def closes(dirs):
         r["landing mm"].append(1e3 * float(np.hypot(*off)))
         r["landing along closing mm"].append(1e3 * abs(off @ (math.cos(th), math.sin(th))))
         r["yaw error deg"].append(abs((math.degrees(jaw["yaw"] - th) + 90) % 180 - 90))
+        # The grasp height is 2 mm; a tip higher when it closed stopped on contact.
+        r["tip height at began mm"].append(1e3 * jaw["position"][2])
+        r["tip over 3 mm at began %"].append(100.0 * (jaw["position"][2] > 3e-3))
         nodes = sorted({i for lo, hi in caught["held"] for i in range(lo, hi + 1)})
         f, b, c = (np.asarray(x)[nodes] for x in (frame_cable, began["cable"], caught["cable"]))
         r["held moved frame->began mm"].append(1e3 * float(np.linalg.norm(b - f, axis=1).max()))
