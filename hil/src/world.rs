@@ -353,10 +353,14 @@ impl World {
                     }
                 }
                 self.cable.substep(h, &self.colliders);
-                // Reaction: the fingers feel the opposite of what they pushed into the cable.
+                // Reaction: the fingers feel the opposite of what they pushed into the cable,
+                // and the pull of the free cable on what they hold.
                 let push = &self.cable.collider_push;
                 for (a, f) in force.iter_mut().enumerate() {
                     *f -= (push[2 * a] + push[2 * a + 1]) / (h * h);
+                    for (node, _) in &self.jaws[a].held {
+                        *f += self.cable.stretch_pull_on(*node, SLIP_SPAN);
+                    }
                 }
             }
             self.slip_overloaded_grips();
@@ -438,7 +442,9 @@ impl World {
     /// The mean force the cable exerted on `arm`'s fingers over the last [`World::step`]
     /// (N, world frame): what a force sensor at the wrist would read of the cable,
     /// without gravity or the arm's own dynamics. A jaw that presses a strand into the
-    /// table reads it pushing up; a jaw dragging cable reads the drag.
+    /// table reads it pushing up; a jaw dragging cable reads the drag; a jaw holding
+    /// cable reads the free cable's pull on the held nodes (its stretch; the held nodes'
+    /// own weight and bending are left out).
     pub fn contact_force(&self, arm: Arm) -> Vector3<f64> {
         self.contact_force[arm.index()]
     }
@@ -720,5 +726,54 @@ mod tests {
             landing.iter().map(|s| s.1).fold(0.0, f64::max) > 0.5,
             "{landing:?}"
         );
+    }
+
+    /// A jaw holding cable feels its pull: along the cable towards the pinned far end,
+    /// growing as the jaw stretches it, and nothing once it lets go.
+    #[test]
+    fn a_jaw_holding_a_stretched_cable_feels_it_pull() {
+        let params = WorldParams::default();
+        let mut w = World::with_cable(params, &cable(&params, None)).unwrap();
+        let yaw = std::f64::consts::FRAC_PI_2;
+        let n = params.cable.nodes;
+        w.pin_node(n - 1, Some(w.cable_points()[n - 1]));
+        let x0 = w.cable_points()[10].x;
+        move_jaw(&mut w, Arm::Left, jaw_at(x0, 0.0, 0.002, yaw, 0.008), 0.4).unwrap();
+        move_jaw(&mut w, Arm::Left, jaw_at(x0, 0.0, 0.002, yaw, 0.0), 0.2).unwrap();
+        assert_eq!(w.events(Arm::Left).strands_held, 1);
+        let slack = w.contact_force(Arm::Left).norm();
+        let mut pulls = Vec::new();
+        for dx in [0.002, 0.004, 0.006] {
+            move_jaw(
+                &mut w,
+                Arm::Left,
+                jaw_at(x0 - dx, 0.0, 0.002, yaw, 0.0),
+                0.3,
+            )
+            .unwrap();
+            w.step(0.1).unwrap();
+            pulls.push(w.contact_force(Arm::Left));
+        }
+        assert!(slack < 0.05, "{slack}");
+        // Towards the far end (+x), along the cable, and growing with the stretch.
+        for f in &pulls {
+            assert!(
+                f.x > 0.0 && f.x > 5.0 * f.y.abs().max(f.z.abs()),
+                "{pulls:?}"
+            );
+        }
+        assert!(
+            pulls[0].x > 0.2 && pulls[1].x > pulls[0].x && pulls[2].x > pulls[1].x,
+            "{pulls:?} slack {slack}"
+        );
+        move_jaw(
+            &mut w,
+            Arm::Left,
+            jaw_at(x0 - 0.006, 0.0, 0.01, yaw, 0.012),
+            0.2,
+        )
+        .unwrap();
+        w.step(0.2).unwrap();
+        assert!(w.contact_force(Arm::Left).norm() < 0.05);
     }
 }
