@@ -187,6 +187,49 @@ pub const SQUEEZE_GAP: f64 = 0.7;
 /// Segments over which the strain leaving a grip is averaged.
 pub const SLIP_SPAN: usize = 5;
 
+/// The free cable leaving a jaw's held run: from node `from` in direction `step`, past
+/// the nodes still inside the jaw's footprint (squeezed by the fingers, no pull shows
+/// there), then over at most [`SLIP_SPAN`] segments.
+struct Leaving {
+    /// Σ of the segments' strains (l / l0 − 1).
+    strain_sum: f64,
+    /// Segments summed (fewer than SLIP_SPAN where the cable ends sooner).
+    segments: usize,
+    /// The first node outside the footprint and the last node summed.
+    first: usize,
+    last: usize,
+}
+
+fn leaving(jaw: &Jaw, pts: &[Point3<f64>], r: f64, rest: f64, from: isize, step: isize) -> Leaving {
+    let n = pts.len() as isize;
+    let g = *jaw.geometry();
+    let inside = |i: isize| {
+        let l = jaw.local(&pts[i as usize]);
+        l.z >= -2.0 * r
+            && l.z <= g.finger_length + r
+            && l.y.abs() <= 0.5 * g.finger_width + 2.0 * r
+            && l.x.abs() <= 0.5 * jaw.pose().opening + g.finger_thickness + 2.0 * r
+    };
+    let mut i = from;
+    while i + step >= 0 && i + step < n && inside(i + step) {
+        i += step;
+    }
+    let first = i as usize;
+    let (mut strain_sum, mut segments) = (0.0, 0);
+    while segments < SLIP_SPAN && i + step >= 0 && i + step < n {
+        let j = i + step;
+        strain_sum += (pts[j as usize] - pts[i as usize]).norm() / rest - 1.0;
+        segments += 1;
+        i = j;
+    }
+    Leaving {
+        strain_sum,
+        segments,
+        first,
+        last: i as usize,
+    }
+}
+
 impl World {
     /// A world with the cable at `points` (exactly `params.cable.nodes`), jaws at home.
     pub fn with_cable(params: WorldParams, points: &[Point3<f64>]) -> Result<Self, WorldError> {
@@ -353,15 +396,15 @@ impl World {
                     }
                 }
                 self.cable.substep(h, &self.colliders);
-                // Reaction: the fingers feel the opposite of what they pushed into the cable,
-                // and the pull of the free cable on what they hold.
+                // Reaction: the fingers feel the opposite of what they pushed into the cable.
                 let push = &self.cable.collider_push;
                 for (a, f) in force.iter_mut().enumerate() {
                     *f -= (push[2 * a] + push[2 * a + 1]) / (h * h);
-                    for (node, _) in &self.jaws[a].held {
-                        *f += self.cable.stretch_pull_on(*node, SLIP_SPAN);
-                    }
                 }
+            }
+            // And the pull of the free cable on what they hold, once a frame.
+            for (a, f) in force.iter_mut().enumerate() {
+                *f += self.held_pull(a) * self.params.substeps as f64;
             }
             self.slip_overloaded_grips();
         }
@@ -379,38 +422,16 @@ impl World {
     /// pulled tight by both ends is squeezed until its strands pass through each other;
     /// letting go at once instead fired the stretched cable back like a rubber band.
     fn slip_overloaded_grips(&mut self) {
-        let rest = self.cable.segment_length();
         let pts = self.cable.points();
-        let n = pts.len() as isize;
+        let rest = self.cable.segment_length();
         let r = self.cable.radius();
         for jaw in &mut self.jaws {
             jaw.held_runs(&mut self.runs);
-            let g = *jaw.geometry();
-            // Squeezed by the fingers: inside the jaw's footprint (no pull shows there).
-            let inside = |i: isize| {
-                let l = jaw.local(&pts[i as usize]);
-                l.z >= -2.0 * r
-                    && l.z <= g.finger_length + r
-                    && l.y.abs() <= 0.5 * g.finger_width + 2.0 * r
-                    && l.x.abs() <= 0.5 * jaw.pose().opening + g.finger_thickness + 2.0 * r
-            };
             // The mean strain of the first SLIP_SPAN segments of free cable leaving the
             // run at `from` in direction `step` (None: the cable ends sooner).
             let strain = |from: isize, step: isize| {
-                let mut i = from;
-                while i + step >= 0 && i + step < n && inside(i + step) {
-                    i += step;
-                }
-                let mut sum = 0.0;
-                for _ in 0..SLIP_SPAN {
-                    let j = i + step;
-                    if j < 0 || j >= n {
-                        return None;
-                    }
-                    sum += (pts[j as usize] - pts[i as usize]).norm() / rest - 1.0;
-                    i = j;
-                }
-                Some(sum / SLIP_SPAN as f64)
+                let l = leaving(jaw, pts, r, rest, from, step);
+                (l.segments == SLIP_SPAN).then_some(l.strain_sum / SLIP_SPAN as f64)
             };
             // Decide every run first (the strains read the jaw), then slide.
             for run in &mut self.runs {
@@ -443,10 +464,46 @@ impl World {
     /// (N, world frame): what a force sensor at the wrist would read of the cable,
     /// without gravity or the arm's own dynamics. A jaw that presses a strand into the
     /// table reads it pushing up; a jaw dragging cable reads the drag; a jaw holding
-    /// cable reads the free cable's pull on the held nodes (its stretch; the held nodes'
-    /// own weight and bending are left out).
+    /// cable reads the tension of the cable leaving its fingers (`held_pull`; the held
+    /// nodes' own weight and bending are left out).
     pub fn contact_force(&self, arm: Arm) -> Vector3<f64> {
         self.contact_force[arm.index()]
+    }
+
+    /// The free cable's pull on what jaw `a` holds (N, world frame): for each held run,
+    /// on each side, the tension of the cable leaving the jaw's footprint (the mean
+    /// strain of the segments the grip's slip reads, × l0 / stretch compliance; a slack
+    /// cable pulls nothing), along that cable. From the strain, not the XPBD
+    /// multipliers: with a few iterations per substep those hold what one substep
+    /// projected, not the cable's tension.
+    fn held_pull(&self, a: usize) -> Vector3<f64> {
+        let jaw = &self.jaws[a];
+        let pts = self.cable.points();
+        let (r, rest) = (self.cable.radius(), self.cable.segment_length());
+        let per_strain = rest / self.params.cable.stretch_compliance;
+        let mut f = Vector3::zeros();
+        let mut pull = |from: usize, step: isize| {
+            let l = leaving(jaw, pts, r, rest, from as isize, step);
+            let strain = if l.segments > 0 {
+                (l.strain_sum / l.segments as f64).max(0.0)
+            } else {
+                0.0
+            };
+            if let Some(dir) = (pts[l.last] - pts[l.first]).try_normalize(1e-12) {
+                f += dir * (strain * per_strain);
+            }
+        };
+        // Held nodes are ascending; a run ends where the next node is not its successor.
+        let held = &jaw.held;
+        for (k, &(i, _)) in held.iter().enumerate() {
+            if k == 0 || held[k - 1].0 + 1 != i {
+                pull(i, -1);
+            }
+            if k + 1 == held.len() || held[k + 1].0 != i + 1 {
+                pull(i, 1);
+            }
+        }
+        f
     }
 
     /// How many times a grip has given way since the world was made: slid one segment,
@@ -688,44 +745,52 @@ mod tests {
 
     /// The fingers feel the cable: nothing in free air, next to nothing while the open
     /// jaw straddles a strand, and the strand pushing up (about a newton) when a finger
-    /// lands on it and presses it into the table.
+    /// lands on it and presses it into the table; each jaw its own.
     #[test]
     fn a_finger_landing_on_a_strand_feels_it_push_up() {
         let params = WorldParams::default();
         let yaw = std::f64::consts::FRAC_PI_2; // closing axis across the cable (along y)
         let top = 2.0 * params.cable.radius; // the strand's crest above the table
-        // Descends at 20 mm/s from 20 mm to the table, 5.9 mm open, its middle `y` from
-        // the cable; returns (tip height, vertical force) of every frame.
-        let descend = |y: f64| {
+        // Descends `arm` at 20 mm/s from 20 mm to the table, 5.9 mm open, its middle `y`
+        // from the cable (the other jaw at home); returns (tip height, vertical force on
+        // it, force on the other jaw) of every frame.
+        let descend = |arm: Arm, y: f64| {
             let mut w = World::with_cable(params, &cable(&params, None)).unwrap();
-            w.command_jaw(Arm::Left, jaw_at(0.0, y, 0.02, yaw, 0.0059))
+            let other = if arm == Arm::Left {
+                Arm::Right
+            } else {
+                Arm::Left
+            };
+            w.command_jaw(arm, jaw_at(0.0, y, 0.02, yaw, 0.0059))
                 .unwrap();
             w.step(0.5).unwrap();
             let mut out = Vec::new();
             for k in 1..=60 {
                 let z = 0.02 * (1.0 - k as f64 / 60.0);
-                w.command_jaw(Arm::Left, jaw_at(0.0, y, z, yaw, 0.0059))
-                    .unwrap();
+                w.command_jaw(arm, jaw_at(0.0, y, z, yaw, 0.0059)).unwrap();
                 w.step(1.0 / 60.0).unwrap();
-                out.push((z, w.contact_force(Arm::Left).z));
+                out.push((z, w.contact_force(arm).z, w.contact_force(other).norm()));
             }
             out
         };
-        assert!(descend(0.03).iter().all(|&(_, f)| f == 0.0));
+        assert!(descend(Arm::Left, 0.03).iter().all(|s| s.1 == 0.0));
         // Straddled: the strand passes between the fingers until it wedges in the V
         // near the tip (the gap there is one diameter).
-        let straddle = descend(0.0);
+        let straddle = descend(Arm::Left, 0.0);
         let most = straddle.iter().filter(|s| s.0 > 0.001).map(|s| s.1.abs());
         assert!(most.fold(0.0, f64::max) < 0.05, "{straddle:?}");
         // A finger (1.5 mm thick, from 2.95 mm) over the strand's crest: felt within a
-        // frame (0.33 mm) of touching it.
-        let landing = descend(0.0042);
-        let first = landing.iter().find(|s| s.1 > 0.1).unwrap();
-        assert!(first.0 < top && first.0 > top - 0.0007, "{landing:?}");
-        assert!(
-            landing.iter().map(|s| s.1).fold(0.0, f64::max) > 0.5,
-            "{landing:?}"
-        );
+        // frame (0.33 mm) of touching it, as a fraction of a newton first, a newton or so
+        // at most (a force summed over substeps instead of averaged would read 20×).
+        for arm in [Arm::Left, Arm::Right] {
+            let landing = descend(arm, 0.0042);
+            let first = landing.iter().find(|s| s.1 > 0.1).unwrap();
+            assert!(first.0 < top && first.0 > top - 0.0007, "{landing:?}");
+            assert!(first.1 < 0.5, "{landing:?}");
+            let peak = landing.iter().map(|s| s.1).fold(0.0, f64::max);
+            assert!(peak > 0.5 && peak < 3.0, "{landing:?}");
+            assert!(landing.iter().all(|s| s.2 == 0.0), "the other jaw felt it");
+        }
     }
 
     /// A jaw holding cable feels its pull: along the cable towards the pinned far end,

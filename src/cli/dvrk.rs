@@ -58,7 +58,7 @@ impl Seen {
         st.measured_cp = s.measured_cp.or(st.measured_cp.take());
         st.measured_js = s.measured_js.or(st.measured_js.take());
         st.jaw_measured_js = s.jaw_measured_js.or(st.jaw_measured_js.take());
-        st.body_measured_cf = s.body_measured_cf.or(st.body_measured_cf.take());
+        st.spatial_measured_cf = s.spatial_measured_cf.or(st.spatial_measured_cf.take());
         st.operating_state = s.operating_state.or(st.operating_state);
     }
     fn has_motion_state(&self) -> bool {
@@ -114,7 +114,7 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
             Ok(s) if !s.carries_state() => {
                 seen.undecodable += 1;
                 seen.last_error = Some(format!(
-                    "an object with none of measured_cp, measured_js, jaw/measured_js, body/measured_cf, operating_state (from {from})"
+                    "an object with none of measured_cp, measured_js, jaw/measured_js, spatial/measured_cf, operating_state (from {from})"
                 ));
             }
             Ok(s) => {
@@ -168,7 +168,10 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
         })
     });
     // The force part of the wrench: what the grasp's contact stop reads.
-    let force = st.body_measured_cf.as_ref().and_then(|c| c.valid_force());
+    let force = st
+        .spatial_measured_cf
+        .as_ref()
+        .and_then(|c| c.valid_force());
     let report = json!({
         "source": seen.source.map(|s| s.to_string()),
         "datagrams": seen.decoded,
@@ -230,7 +233,7 @@ fn status(args: StatusArgs) -> Result<ExitCode> {
                 f[0], f[1], f[2]
             ),
             None => println!(
-                "force on the tool: not reported (add body/measured_cf to the streamer's read-commands: a grasp's descent stops on contact only with it)"
+                "force on the tool: not reported (add spatial/measured_cf to the streamer's read-commands: a grasp's descent stops on contact only with it)"
             ),
         }
     }

@@ -112,11 +112,15 @@ pub struct SimArgs {
     /// off, the grasps as LOKI gave them).
     #[arg(long, value_name = "PX", default_value_t = 0.0)]
     grasp_clearance: f64,
-    /// A grasp's descent stops where the force on the tool (`body/measured_cf`) changes
+    /// A grasp's descent stops where the force on the tool (`spatial/measured_cf`) changes
     /// by N newtons (`0`: off, every descent to the grasp height; default
     /// `motion::plan::CONTACT_STOP_N`).
     #[arg(long, value_name = "N")]
     contact_stop: Option<f64>,
+    /// A Reidemeister move's pull stops where the force on the tool has changed by N
+    /// newtons (default: the paper's, all the way).
+    #[arg(long, value_name = "N")]
+    reidemeister_pull_limit: Option<f64>,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
@@ -291,6 +295,12 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         }
         Some(n) => setup.motion.contact_stop_n = (n > 0.0).then_some(n),
         None => {}
+    }
+    if let Some(n) = args.reidemeister_pull_limit {
+        if !(n.is_finite() && n > 0.0) {
+            anyhow::bail!("--reidemeister-pull-limit {n}: must be a positive force in N");
+        }
+        setup.motion.reidemeister_pull_limit_n = Some(n);
     }
     setup
         .planner

@@ -84,7 +84,7 @@ pub struct JointState {
     pub velocity: Option<Floats>,
 }
 
-/// `prmForceCartesianGet` (`body/measured_cf`): the wrench on the tool, force then
+/// `prmForceCartesianGet` (`spatial/measured_cf`): the wrench on the tool, force then
 /// torque (N, N·m), in the arm's base frame.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct ForceCartesianGet {
@@ -147,11 +147,11 @@ pub struct StateDatagram {
     )]
     pub jaw_measured_js: Option<JointState>,
     #[serde(
-        rename = "body/measured_cf",
+        rename = "spatial/measured_cf",
         skip_serializing_if = "Option::is_none",
         default
     )]
-    pub body_measured_cf: Option<ForceCartesianGet>,
+    pub spatial_measured_cf: Option<ForceCartesianGet>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
     pub operating_state: Option<OperatingState>,
     #[serde(skip_serializing_if = "Option::is_none", default)]
@@ -165,7 +165,7 @@ impl StateDatagram {
         self.measured_cp.is_some()
             || self.measured_js.is_some()
             || self.jaw_measured_js.is_some()
-            || self.body_measured_cf.is_some()
+            || self.spatial_measured_cf.is_some()
             || self.operating_state.is_some()
     }
 }
@@ -309,25 +309,27 @@ mod tests {
     #[test]
     fn the_wrench_decodes_with_every_member_the_dvrk_sends() {
         let s = decode_state(
-            br#"{"body/measured_cf":{"AutomaticTimestamp":false,"Force":[0.1,-0.2,1.5,0.0,0.01,0.0],"Mask":[true,true,true,true,true,true],"MovingFrame":"PSM1","ReferenceFrame":"PSM1_base","Timestamp":4.5,"Valid":true}}"#,
+            br#"{"spatial/measured_cf":{"AutomaticTimestamp":false,"Force":[0.1,-0.2,1.5,0.0,0.01,0.0],"Mask":[true,true,true,true,true,true],"MovingFrame":"PSM1","ReferenceFrame":"PSM1_base","Timestamp":4.5,"Valid":true}}"#,
         )
         .unwrap();
         assert!(s.carries_state());
-        let cf = s.body_measured_cf.unwrap();
+        let cf = s.spatial_measured_cf.unwrap();
         assert_eq!(cf.valid_force(), Some([0.1, -0.2, 1.5]));
         for unusable in [
-            r#"{"body/measured_cf":{"Force":[0.1,0.2,0.3],"Valid":false}}"#,
-            r#"{"body/measured_cf":{"Force":[0.1,0.2],"Valid":true}}"#,
-            r#"{"body/measured_cf":{"Force":null,"Valid":true}}"#,
+            r#"{"spatial/measured_cf":{"Force":[0.1,0.2,0.3],"Valid":false}}"#,
+            r#"{"spatial/measured_cf":{"Force":[0.1,0.2],"Valid":true}}"#,
+            r#"{"spatial/measured_cf":{"Force":null,"Valid":true}}"#,
+            // What a streamer sends if cisst serialises only the base members.
+            r#"{"spatial/measured_cf":{"AutomaticTimestamp":false,"Timestamp":4.5,"Valid":true}}"#,
         ] {
             let s = decode_state(unusable.as_bytes()).unwrap();
             assert_eq!(
-                s.body_measured_cf.unwrap().valid_force(),
+                s.spatial_measured_cf.unwrap().valid_force(),
                 None,
                 "{unusable}"
             );
         }
-        assert!(decode_state(br#"{"body/measured_cf":{"Force":[1,2,3,4,5,6,7]}}"#).is_err());
+        assert!(decode_state(br#"{"spatial/measured_cf":{"Force":[1,2,3,4,5,6,7]}}"#).is_err());
     }
 
     #[test]

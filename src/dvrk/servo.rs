@@ -13,7 +13,7 @@ use super::codec::{
 use super::pins::{EStop, EStopReading, EnableOutput};
 use super::safety::Flags;
 use super::transport::{ArmPort, Link};
-use crate::motion::guard::{GuardEvent, GuardState};
+use crate::motion::guard::{GuardEvent, Guards};
 use crate::motion::trajectory::{Setpoint, Trajectory};
 use crossbeam_channel::{Receiver, Sender};
 use embedded_hal::digital::{InputPin, OutputPin};
@@ -42,11 +42,12 @@ struct Arm<L: Link> {
     op: Option<OperatingState>,
     measured: Option<Setpoint>,
     last_feedback: Option<Duration>,
-    /// The latest force on the tool (`body/measured_cf`, base frame, N).
-    force: Option<Vector3<f64>>,
+    /// The latest force on the tool (`spatial/measured_cf`, base frame, N) and when it
+    /// arrived.
+    force: Option<(Vector3<f64>, Duration)>,
     setpoint: Option<Setpoint>,
-    /// The trajectory, when it began, from where, and its contact guard's state.
-    trajectory: Option<(Trajectory, Duration, Setpoint, GuardState)>,
+    /// The trajectory, when it began, from where, and its guards' state.
+    trajectory: Option<(Trajectory, Duration, Setpoint, Guards)>,
     flags: Flags,
     flagged_this_trajectory: bool,
 }
@@ -57,14 +58,14 @@ fn merge_feedback(
     now: Duration,
     op: &mut Option<OperatingState>,
     measured: &mut Option<Setpoint>,
-    force: &mut Option<Vector3<f64>>,
+    force: &mut Option<(Vector3<f64>, Duration)>,
     last: &mut Option<Duration>,
 ) {
     if let Some(o) = s.operating_state {
         *op = Some(o);
     }
-    if let Some(cf) = &s.body_measured_cf {
-        *force = cf.valid_force().map(Vector3::from);
+    if let Some(cf) = &s.spatial_measured_cf {
+        *force = cf.valid_force().map(|f| (Vector3::from(f), now));
     }
     let jaw = s
         .jaw_measured_js
@@ -361,7 +362,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 let arm = &mut self.arms[id.index()];
                 match (arm.phase, arm.setpoint) {
                     (Phase::Ready, Some(sp)) => {
-                        arm.trajectory = Some((traj, now, sp, GuardState::default()));
+                        arm.trajectory = Some((traj, now, sp, Guards::default()));
                         arm.flagged_this_trajectory = false;
                     }
                     _ => self.emit(Event::Refused(Refusal::NotReady(id))),
@@ -457,23 +458,23 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
     fn servo_arm(&mut self, i: usize, now: Duration) -> Result<(), FaultKind> {
         let limits = self.config.limits[i];
         let dt = self.dt;
+        let deadman = self.config.deadman;
         let arm = &mut self.arms[i];
         let (Phase::Ready, Some(prev)) = (arm.phase, arm.setpoint) else {
             return Ok(());
         };
         let mut guard_event = None;
         let (target, done) = match &mut arm.trajectory {
-            Some((traj, start, from, guard_state)) => {
-                let (planned, segment) = traj.sample_segment(from, (now - *start).as_secs_f64());
-                let target = match &traj.guard {
-                    Some(g) => {
-                        let (target, e) = guard_state.apply(g, segment, &prev, planned, arm.force);
-                        guard_event = e;
-                        target
-                    }
-                    None => planned,
-                };
-                (target, segment.is_none())
+            Some((traj, start, from, guards)) => {
+                let (planned, at) = traj.sample_segment(from, (now - *start).as_secs_f64());
+                // A reading older than the deadman is no reading: the guards see it stop.
+                let force = arm
+                    .force
+                    .filter(|(_, t)| now.saturating_sub(*t) <= deadman)
+                    .map(|(f, _)| f);
+                let (target, e) = guards.apply(traj, at, &prev, planned, force);
+                guard_event = e;
+                (target, at.is_none())
             }
             None => (prev, false),
         };
@@ -505,6 +506,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
         match guard_event {
             Some(GuardEvent::Contact { floor_m }) => self.emit(Event::ContactStop(id, floor_m)),
             Some(GuardEvent::Blind) => self.emit(Event::GuardBlind(id)),
+            Some(GuardEvent::PullStop { change_n }) => self.emit(Event::PullStop(id, change_n)),
             None => {}
         }
         if finished {

@@ -83,8 +83,11 @@ pub enum Event {
     /// (m, base frame; `motion::guard`).
     ContactStop(ArmId, f64),
     /// A guarded descent began with no force reading: the arm streams no
-    /// `body/measured_cf`, so it descends to the planned height.
+    /// `spatial/measured_cf`, so it descends to the planned height.
     GuardBlind(ArmId),
+    /// A limited pull stopped short where its force had changed by this much (N;
+    /// `motion::guard::PullLimit`).
+    PullStop(ArmId, f64),
     Faulted(Fault),
     FaultReset,
     Refused(Refusal),

@@ -199,16 +199,27 @@ fn the_servo_tick_allocates_nothing() {
     let mut rig = Rig::new();
     rig.bring_up();
     let start = rig.servo.setpoint(ArmId::Psm2).unwrap();
-    // The trajectory is built (and its request queued) outside the measured ticks.
+    // The trajectory is built (and its request queued) outside the measured ticks. Its
+    // move is guarded (as if −x were down) and meets contact halfway: the guard's path
+    // runs inside the measured ticks too.
+    let mut traj = nudge(&start, -0.02, 1.5);
+    traj.guard = Some(ContactGuard {
+        segment: 0,
+        up: Vector3::x(),
+        stop_force_n: 0.1,
+    });
     rig.handle
         .requests
-        .send(Request::Follow(ArmId::Psm2, nudge(&start, -0.02, 1.5)))
+        .send(Request::Follow(ArmId::Psm2, traj))
         .unwrap();
     let mut allocs = 0;
     let mut ticks = 0;
-    for _ in 0..2000 {
+    for k in 0..2000 {
         rig.clock.advance(rig.period);
         let now = rig.clock.now();
+        if k == 700 {
+            rig.arms[1].set_contact_force(Vector3::new(0.5, 0.0, 0.0));
+        }
         for a in &mut rig.arms {
             a.step(now); // the simulated arms allocate; they are not the host
         }
@@ -218,7 +229,13 @@ fn the_servo_tick_allocates_nothing() {
         ticks += 1;
         let _ = rig.handle.status.try_iter().count();
     }
-    assert!(rig.events().contains(&Event::TrajectoryDone(ArmId::Psm2)));
+    let events = rig.events();
+    assert!(events.contains(&Event::TrajectoryDone(ArmId::Psm2)));
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, Event::ContactStop(ArmId::Psm2, _)))
+    );
     assert_eq!(allocs, 0, "{allocs} allocations in {ticks} ticks");
 }
 
@@ -268,7 +285,7 @@ fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
 }
 
 /// The servo stops a guarded descent where the arm streams a contact force
-/// (`body/measured_cf` over the HIL's wire), and follows the plan when none comes.
+/// (`spatial/measured_cf` over the HIL's wire), and follows the plan when none comes.
 #[test]
 fn a_guarded_descent_stops_where_the_arm_feels_contact() {
     let (events, _, lowest) = guarded_descent(None);

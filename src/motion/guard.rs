@@ -7,14 +7,20 @@
 //! cable and closes there.
 //!
 //! The servo applies it every tick ([`GuardState::apply`]). In the guarded segment it
-//! watches the change of the measured force (`body/measured_cf`) since the segment
+//! watches the change of the measured force (`spatial/measured_cf`) since the segment
 //! began: the change, not the reading, so a sensor's bias or the tool's weight does not
-//! count. When the change exceeds the threshold, the tip's height above the table at
-//! that tick becomes a floor, and no later setpoint of the trajectory goes below it
+//! count. When the change exceeds the threshold, the height of the last setpoint sent
+//! (along the table's normal) becomes a floor, and no later setpoint of the trajectory
+//! goes below it
 //! until the trajectory has risen above it by itself (the lift), so the guard never
 //! makes the setpoint jump.
+//!
+//! The same reading can limit a pull ([`PullLimit`], the Reidemeister move's): when the
+//! force has changed by the limit since the pulling segment began, the arm stops where
+//! it is, and the rest of the action (rotate, lower, release, retreat) happens there,
+//! shifted by how far short the pull stopped; the shift fades out over the way home.
 
-use super::trajectory::Setpoint;
+use super::trajectory::{Setpoint, Trajectory};
 use nalgebra::Vector3;
 
 /// Where and how hard a trajectory's descent is guarded.
@@ -34,9 +40,115 @@ pub enum GuardEvent {
     /// The descent stopped on contact, the tip this high along the table's normal (m,
     /// base frame).
     Contact { floor_m: f64 },
-    /// The guarded segment began without any force reading: the arm does not stream
-    /// `body/measured_cf`, so the descent goes to the planned height.
+    /// The guarded segment began without a force reading (the arm does not stream
+    /// `spatial/measured_cf`, or its `Force` is missing): the descent goes to the planned
+    /// height. Or the readings stopped during the descent: it stops there, as if on
+    /// contact, since nothing says what lies below.
     Blind,
+    /// A limited pull stopped short, its force this much changed (N).
+    PullStop { change_n: f64 },
+}
+
+/// Where and how hard a trajectory's pull is limited.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PullLimit {
+    /// The pulling segment (its index in the trajectory).
+    pub segment: usize,
+    /// Change of the force's magnitude at which the pull stops (N).
+    pub limit_n: f64,
+}
+
+/// A limited pull's state over one trajectory.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct PullState {
+    tare: Option<Vector3<f64>>,
+    /// Where the pull stopped.
+    stopped_at: Option<Vector3<f64>>,
+    done: bool,
+}
+
+impl PullState {
+    /// The target of this tick: held where the pull stopped for the rest of the pulling
+    /// segment, then shifted by (stop − the segment's planned end), the shift fading over
+    /// the last segment (the way home). `at` is the segment and its progress.
+    pub fn apply(
+        &mut self,
+        limit: &PullLimit,
+        traj: &Trajectory,
+        at: Option<(usize, f64)>,
+        prev: &Setpoint,
+        mut target: Setpoint,
+        force: Option<Vector3<f64>>,
+    ) -> (Setpoint, Option<GuardEvent>) {
+        let Some((segment, s)) = at else {
+            return (target, None);
+        };
+        if self.done || segment < limit.segment {
+            return (target, None);
+        }
+        let mut event = None;
+        if self.stopped_at.is_none() {
+            if segment > limit.segment {
+                self.done = true;
+                return (target, None);
+            }
+            match (self.tare, force) {
+                (None, f) => self.tare = f,
+                (Some(t), Some(f)) if (f - t).norm() > limit.limit_n => {
+                    self.stopped_at = Some(prev.translation);
+                    event = Some(GuardEvent::PullStop {
+                        change_n: (f - t).norm(),
+                    });
+                }
+                _ => {}
+            }
+        }
+        let (Some(stop), Some(end)) = (self.stopped_at, traj.segments.get(limit.segment)) else {
+            return (target, event);
+        };
+        if segment == limit.segment {
+            target.translation = stop;
+        } else {
+            let fade = if segment + 1 == traj.segments.len() {
+                1.0 - s
+            } else {
+                1.0
+            };
+            target.translation += (stop - end.target.translation) * fade;
+        }
+        (target, event)
+    }
+}
+
+/// Both guards' state over one trajectory.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Guards {
+    pub contact: GuardState,
+    pub pull: PullState,
+}
+
+impl Guards {
+    /// The setpoint `traj` asks for at this tick (`planned`, in segment `at`) after its
+    /// contact stop and pull limit, and what either did.
+    pub fn apply(
+        &mut self,
+        traj: &Trajectory,
+        at: Option<(usize, f64)>,
+        prev: &Setpoint,
+        planned: Setpoint,
+        force: Option<Vector3<f64>>,
+    ) -> (Setpoint, Option<GuardEvent>) {
+        let (mut target, mut event) = (planned, None);
+        if let Some(g) = &traj.guard {
+            (target, event) = self.contact.apply(g, at.map(|a| a.0), prev, target, force);
+        }
+        if let Some(l) = &traj.pull_limit {
+            let (t, e) = self.pull.apply(l, traj, at, prev, target, force);
+            target = t;
+            event = event.or(e);
+        }
+        (target, event)
+    }
 }
 
 /// A guard's state over one trajectory.
@@ -86,6 +198,10 @@ impl GuardState {
                     let floor_m = guard.up.dot(&prev.translation);
                     self.floor = Some(floor_m);
                     event = Some(GuardEvent::Contact { floor_m });
+                }
+                (Some(_), None) => {
+                    self.floor = Some(guard.up.dot(&prev.translation));
+                    event = Some(GuardEvent::Blind);
                 }
                 _ => {}
             }
@@ -181,11 +297,80 @@ mod tests {
         let (blind, events) = run(|_| None);
         assert_eq!(events, vec![GuardEvent::Blind]);
         assert_eq!(blind, plain);
+        // Readings that stop mid-descent stop it there.
+        let (lost, events) = run(|z| (z > 0.01).then(|| Vector3::new(0.3, 0.0, -0.2)));
+        assert_eq!(events, vec![GuardEvent::Blind]);
+        let lowest = lost.iter().copied().fold(1.0, f64::min);
+        assert!((lowest - 0.01).abs() < 1e-12, "{lost:?}");
         // A bias alone, however large, is not contact; nor is a change below the threshold.
         let (_, events) = run(|_| Some(Vector3::new(5.0, 0.0, 0.0)));
         assert!(events.is_empty());
         let (_, events) = run(|z| Some(Vector3::new(0.0, 0.0, if z < 0.006 { 0.09 } else { 0.0 })));
         assert!(events.is_empty());
+    }
+
+    /// A limited pull (segment 1 of: hold, pull 20 mm along x, lower, home) whose force
+    /// rises 1 N per mm pulled over a 2 N tare stops 3 mm in; the rest happens there,
+    /// shifted, the shift fading on the way home; a softer cable is pulled all the way.
+    #[test]
+    fn a_limited_pull_stops_where_the_force_rises_and_finishes_from_there() {
+        const LIMIT: PullLimit = PullLimit {
+            segment: 1,
+            limit_n: 3.0,
+        };
+        let at_x = |x: f64, z: f64| Setpoint {
+            translation: Vector3::new(x, 0.0, z),
+            ..at(0.0)
+        };
+        let mut traj = Trajectory::default();
+        for target in [
+            at_x(0.0, 0.02),
+            at_x(0.02, 0.02),
+            at_x(0.02, 0.0),
+            at_x(0.05, 0.05),
+        ] {
+            traj.segments
+                .push(crate::motion::trajectory::Segment {
+                    target,
+                    profile: crate::motion::trajectory::Trapezoid::fit(2.0, 16.0, 1.0),
+                })
+                .unwrap();
+        }
+        let run = |newtons_per_m: f64| {
+            let mut state = PullState::default();
+            let mut prev = at_x(0.0, 0.02);
+            let (mut sent, mut events) = (Vec::new(), Vec::new());
+            for k in 0..=400 {
+                let t = k as f64 * 0.01;
+                let (planned, seg) = traj.sample_segment(&at_x(0.0, 0.02), t);
+                let f = Vector3::new(2.0 + newtons_per_m * prev.translation.x, 0.0, 0.0);
+                let (out, e) = state.apply(&LIMIT, &traj, seg, &prev, planned, Some(f));
+                events.extend(e);
+                sent.push((seg.map_or(usize::MAX, |a| a.0), out.translation));
+                prev = out;
+            }
+            (sent, events)
+        };
+        // How far along x the pull got before the way home (segment 3).
+        let pulled = |sent: &[(usize, Vector3<f64>)]| {
+            let before_home = sent.iter().filter(|s| s.0 < 3);
+            before_home.map(|s| s.1.x).fold(0.0, f64::max)
+        };
+        let (sent, events) = run(1000.0);
+        assert_eq!(events.len(), 1, "{events:?}");
+        let furthest = pulled(&sent);
+        // Stopped once the pull passed 3 mm (the force read is the last setpoint's).
+        assert!(furthest > 0.003 && furthest < 0.0035, "{furthest}");
+        let steps = sent.windows(2).map(|w| (w[1].1 - w[0].1).norm());
+        assert!(steps.fold(0.0, f64::max) < 0.002, "the setpoint jumped");
+        // Lowered where it stopped, then home exactly.
+        let lowered = sent.iter().find(|p| p.1.z < 1e-9).unwrap().1;
+        assert!((lowered.x - furthest).abs() < 1e-9, "{lowered}");
+        let home = Vector3::new(0.05, 0.0, 0.05);
+        assert!((sent.last().unwrap().1 - home).norm() < 1e-12);
+        let (sent, events) = run(100.0);
+        assert!(events.is_empty());
+        assert!((pulled(&sent) - 0.02).abs() < 1e-12);
     }
 
     /// After the lift has risen above the floor, a later lowering (the place) goes

@@ -10,7 +10,7 @@
 //! 15 s for its two actions).
 
 use super::calib::ArmCalibration;
-use super::guard::ContactGuard;
+use super::guard::{ContactGuard, PullLimit};
 use super::trajectory::{MAX_SEGMENTS, Segment, Setpoint, Trajectory, Trapezoid, WorkspaceBox};
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -101,6 +101,9 @@ pub struct MotionConfig {
     /// The grasp's descent stops where the force on the tool changes by this much (N;
     /// [`super::guard`]); `None`: every descent goes to `grasp_height_m`.
     pub contact_stop_n: Option<f64>,
+    /// A Reidemeister move's pull stops where the force on the tool has changed by this
+    /// much (N; [`super::guard::PullLimit`]); `None`: the paper's, all the way.
+    pub reidemeister_pull_limit_n: Option<f64>,
     pub durations: Durations,
 }
 
@@ -121,6 +124,7 @@ impl Default for MotionConfig {
             max_jaw_speed: 4.0,
             max_jaw_accel: 20.0,
             contact_stop_n: Some(CONTACT_STOP_N),
+            reidemeister_pull_limit_n: None,
             durations: Durations::default(),
         }
     }
@@ -146,6 +150,8 @@ pub enum PlanError {
     },
     #[error("motion needs more than {MAX_SEGMENTS} segments")]
     TooManySegments,
+    #[error("{what} {value} N must be a positive, finite force")]
+    BadForce { what: &'static str, value: f64 },
 }
 
 /// What the planner needs to know about one arm.
@@ -245,6 +251,27 @@ pub fn plan_action_for(
 
 /// The segment of the waypoints that descends onto the grasp (pre-grasp → grasp).
 const DESCENT: usize = 1;
+/// The segment that carries the grasp by (Δx, Δy) (lift → move).
+const MOVE: usize = 4;
+
+/// Limits the pull of a planned action: its move stops where the force on the tool has
+/// changed by `limit_n` (N) since the move began ([`super::guard::PullLimit`]).
+pub fn limit_pull(p: &mut Planned, limit_n: f64) -> Result<(), PlanError> {
+    positive_force("reidemeister_pull_limit_n", limit_n)?;
+    p.trajectory.pull_limit = Some(PullLimit {
+        segment: MOVE,
+        limit_n,
+    });
+    Ok(())
+}
+
+fn positive_force(what: &'static str, value: f64) -> Result<(), PlanError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(())
+    } else {
+        Err(PlanError::BadForce { what, value })
+    }
+}
 
 /// Adds the contact guard of `cfg` to the descent of action `a`'s trajectory.
 fn guarded(
@@ -254,6 +281,7 @@ fn guarded(
     cfg: &MotionConfig,
 ) -> Result<Planned, PlanError> {
     if let Some(stop_force_n) = cfg.contact_stop_n {
+        positive_force("contact_stop_n", stop_force_n)?;
         let (_, table) = table_frame(arm.calib, a.x, a.y)?;
         p.trajectory.guard = Some(ContactGuard {
             segment: DESCENT,
@@ -600,5 +628,48 @@ pub(crate) mod tests {
         let p = plan_action_for(&tuple(true), &arm, &cfg, 0.5).unwrap();
         assert!(!p.on_time && p.trajectory.duration() > 0.5);
         assert!((Durations::default().of(Primitive::WedgedRecoveryStep) - 7.5).abs() < 1e-12);
+    }
+
+    /// Every action's descent (pre-grasp → grasp) is guarded along the table's normal,
+    /// unless the config turns it off; a force that is not positive is an error.
+    #[test]
+    fn the_descent_is_guarded_and_bad_forces_are_errors() {
+        let (calib, home, workspace) = test_setup();
+        let arm = ArmSetup {
+            calib: &calib,
+            home,
+            workspace,
+        };
+        let cfg = MotionConfig::default();
+        let mut p = plan_action(&tuple(true), &arm, &cfg, Primitive::NodeDeletion).unwrap();
+        let g = p.trajectory.guard.unwrap();
+        let seg = &p.trajectory.segments;
+        let down = seg[DESCENT - 1].target.translation - seg[DESCENT].target.translation;
+        assert!(
+            (down.normalize() - g.up).norm() < 1e-9,
+            "the descent is along the normal"
+        );
+        assert_eq!(g.stop_force_n, CONTACT_STOP_N);
+        assert_eq!(p.trajectory.pull_limit, None);
+        limit_pull(&mut p, 3.0).unwrap();
+        assert_eq!(p.trajectory.pull_limit.unwrap().segment, MOVE);
+        assert!(matches!(
+            limit_pull(&mut p, 0.0),
+            Err(PlanError::BadForce { .. })
+        ));
+        let off = MotionConfig {
+            contact_stop_n: None,
+            ..cfg
+        };
+        let p = plan_action(&tuple(true), &arm, &off, Primitive::NodeDeletion).unwrap();
+        assert_eq!(p.trajectory.guard, None);
+        for bad in [-0.1, 0.0, f64::NAN] {
+            let cfg = MotionConfig {
+                contact_stop_n: Some(bad),
+                ..cfg
+            };
+            let e = plan_action(&tuple(true), &arm, &cfg, Primitive::NodeDeletion).unwrap_err();
+            assert!(e.to_string().contains("contact_stop_n"), "{e}");
+        }
     }
 }

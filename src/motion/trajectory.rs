@@ -2,7 +2,7 @@
 //! time-scaled by a trapezoidal velocity profile. Sampling allocates nothing, so the
 //! servo tick can interpolate with it.
 
-use super::guard::ContactGuard;
+use super::guard::{ContactGuard, PullLimit};
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Most segments in one arm's trajectory (an action uses about a dozen).
@@ -142,6 +142,7 @@ pub struct Segment {
 pub struct Trajectory {
     pub segments: heapless::Vec<Segment, MAX_SEGMENTS>,
     pub guard: Option<ContactGuard>,
+    pub pull_limit: Option<PullLimit>,
 }
 
 impl Trajectory {
@@ -155,15 +156,16 @@ impl Trajectory {
         (s, segment.is_none())
     }
 
-    /// The setpoint at `t` seconds after the start and the segment it lies in (`None`
-    /// once the trajectory is over).
-    pub fn sample_segment(&self, start: &Setpoint, t: f64) -> (Setpoint, Option<usize>) {
+    /// The setpoint at `t` seconds after the start, the segment it lies in and how far
+    /// along that segment it is (s ∈ [0, 1]; `None` once the trajectory is over).
+    pub fn sample_segment(&self, start: &Setpoint, t: f64) -> (Setpoint, Option<(usize, f64)>) {
         let mut from = *start;
         let mut t0 = 0.0;
         for (k, seg) in self.segments.iter().enumerate() {
             let d = seg.profile.duration;
             if t < t0 + d {
-                return (from.lerp(&seg.target, seg.profile.s(t - t0)), Some(k));
+                let s = seg.profile.s(t - t0);
+                return (from.lerp(&seg.target, s), Some((k, s)));
             }
             t0 += d;
             from = seg.target;
@@ -232,8 +234,8 @@ mod tests {
         assert_eq!(traj.duration(), 2.0);
         let (mid, done) = traj.sample(&start, 0.5);
         assert!(!done && (mid.translation.x - 0.005).abs() < 1e-12);
-        assert_eq!(traj.sample_segment(&start, 0.5).1, Some(0));
-        assert_eq!(traj.sample_segment(&start, 1.5).1, Some(1));
+        assert_eq!(traj.sample_segment(&start, 0.5).1.map(|a| a.0), Some(0));
+        assert_eq!(traj.sample_segment(&start, 1.5).1, Some((1, 0.5)));
         assert_eq!(traj.sample_segment(&start, 2.0).1, None);
         let (mid2, _) = traj.sample(&start, 1.5);
         assert!((mid2.translation.y - 0.01).abs() < 1e-12 && (mid2.jaw - 0.5).abs() < 1e-12);

@@ -170,6 +170,15 @@ impl Following {
             Event::TrajectoryDone(id) => self.pending[id.index()] = false,
             Event::Faulted(f) => return Ok(Some(Motion::Faulted(f))),
             Event::Refused(r) => return Err(LockstepError::Refused(format!("{r:?}"))),
+            Event::GuardBlind(id) => {
+                tracing::warn!(arm = ?id, "guarded descent without a force reading (spatial/measured_cf)")
+            }
+            Event::ContactStop(id, floor_m) => {
+                tracing::debug!(arm = ?id, floor_m, "descent stopped on contact")
+            }
+            Event::PullStop(id, change_n) => {
+                tracing::debug!(arm = ?id, change_n, "pull stopped at its force limit")
+            }
             _ => {}
         }
         Ok(None)

@@ -25,7 +25,7 @@ use super::reference::{ReferenceError, reference_frame};
 use super::setup::Setup;
 use super::transport::{Motion, Transport};
 use crate::dvrk::servo::ArmId;
-use crate::motion::plan::plan_bilateral;
+use crate::motion::plan::{Primitive, limit_pull, plan_bilateral};
 use crate::motion::trajectory::Trajectory;
 use crate::operator::gate::{Answer, Gate, GateError};
 use crate::operator::{StopCause, StopFlag};
@@ -261,8 +261,23 @@ pub fn run<T: Transport>(
                         &setup.motion,
                         duration,
                     ) {
-                        Ok([pl, pr]) => {
-                            trajectories = [pl.map(|p| p.trajectory), pr.map(|p| p.trajectory)];
+                        Ok(mut planned) => {
+                            let limited =
+                                match (primitive_of(state), setup.motion.reidemeister_pull_limit_n)
+                                {
+                                    (Primitive::Reidemeister, Some(n)) => planned
+                                        .iter_mut()
+                                        .flatten()
+                                        .try_for_each(|p| limit_pull(p, n)),
+                                    _ => Ok(()),
+                                };
+                            if let Err(e) = limited {
+                                faults.push(format!("motion plan: {e}"));
+                                fault = Some(ChartFault::InferenceFailed);
+                            } else {
+                                let [pl, pr] = planned;
+                                trajectories = [pl.map(|p| p.trajectory), pr.map(|p| p.trajectory)];
+                            }
                         }
                         Err(e) => {
                             faults.push(format!("motion plan: {e}"));

@@ -133,36 +133,6 @@ impl Cable {
         }
     }
 
-    /// The pull of the free cable on kinematic node `i` (a held node) on each side
-    /// where its neighbour is free (N): the tension of the first `span` free segments
-    /// there, each (l − l0) / stretch compliance (a slack segment pulls nothing),
-    /// averaged, along the first. The average, because the solver leaves the segment
-    /// next to a kinematic node the most stretched; from the strain, not the XPBD
-    /// multipliers, because with a few iterations per substep those hold what one
-    /// substep projected, not the cable's tension.
-    pub(crate) fn stretch_pull_on(&self, i: usize, span: usize) -> Vector3<f64> {
-        let n = self.x.len() as isize;
-        let free = |j: isize| j >= 0 && j < n && self.kinematic[j as usize].is_none();
-        let mut f = Vector3::zeros();
-        for step in [-1isize, 1] {
-            let first = i as isize + step;
-            if !free(first) {
-                continue;
-            }
-            let (mut sum, mut count, mut j) = (0.0, 0, i as isize);
-            while count < span && free(j + step) {
-                let l = (self.x[(j + step) as usize] - self.x[j as usize]).norm();
-                sum += (l - self.rest).max(0.0) / self.params.stretch_compliance;
-                count += 1;
-                j += step;
-            }
-            if let Some(dir) = (self.x[first as usize] - self.x[i]).try_normalize(1e-12) {
-                f += dir * (sum / count as f64);
-            }
-        }
-        f
-    }
-
     /// Segment–segment contact at distance 2r with position-level Coulomb friction.
     fn solve_self_contacts(&mut self, dist: f64) {
         let mu = self.params.mu_self;

@@ -14,7 +14,7 @@ pub const SUPPORTED_READS: &[&str] = &[
     "setpoint_js",
     "jaw/measured_js",
     "jaw/setpoint_js",
-    "body/measured_cf",
+    "spatial/measured_cf",
     "operating_state",
 ];
 /// Write and void commands the simulated arm can execute.

@@ -91,7 +91,7 @@ impl<T: RobotTransport> ArmServer<T> {
     }
 
     /// Sets the force the environment exerts on the tool (base frame, N), which the arm
-    /// reports as `body/measured_cf` (a perfect wrist sensor: no noise, bias or lag).
+    /// reports as `spatial/measured_cf` (a perfect wrist sensor: no noise, bias or lag).
     pub fn set_contact_force(&mut self, force: Vector3<f64>) {
         self.contact_force = force;
     }

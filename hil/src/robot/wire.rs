@@ -192,7 +192,7 @@ fn js_json(names: &[&str], pos: &[f64], vel: Option<&[f64]>, t: f64) -> Value {
     })
 }
 
-/// `body/measured_cf` as the dVRK serialises `prmForceCartesianGet`: the wrench the
+/// `spatial/measured_cf` as the dVRK serialises `prmForceCartesianGet`: the wrench the
 /// environment exerts on the tool, force then torque, in the base frame (N, N·m).
 fn cf_json(wrench: &[f64; 6], arm: &str, t: f64) -> Value {
     let f: Vec<f64> = wrench.iter().map(|&x| q(x)).collect();
@@ -231,7 +231,7 @@ pub struct Snapshot<'a> {
     pub jaw: f64,
     pub jaw_velocity: f64,
     pub jaw_setpoint: f64,
-    /// The wrench on the tool (`body/measured_cf`): what the cable pushes on the fingers.
+    /// The wrench on the tool (`spatial/measured_cf`): what the cable pushes on the fingers.
     pub wrench: [f64; 6],
     pub operating_state: OperatingState,
 }
@@ -262,7 +262,7 @@ pub fn encode_state(
                     js_json(&["jaw"], &[snap.jaw], Some(&[snap.jaw_velocity]), snap.time)
                 }
                 "jaw/setpoint_js" => js_json(&["jaw"], &[snap.jaw_setpoint], None, snap.time),
-                "body/measured_cf" => cf_json(&snap.wrench, snap.arm, snap.time),
+                "spatial/measured_cf" => cf_json(&snap.wrench, snap.arm, snap.time),
                 // "operating_state" (config validation allows nothing else).
                 _ => operating_state_json(&snap.operating_state, snap.time),
             };
@@ -409,7 +409,7 @@ mod tests {
         assert_eq!(members.len(), c.read_commands.len());
         assert_eq!(members["measured_cp"]["ReferenceFrame"], "PSM1_base");
         assert_eq!(members["operating_state"]["State"], "ENABLED");
-        let cf = &members["body/measured_cf"];
+        let cf = &members["spatial/measured_cf"];
         assert_eq!(cf["Force"][0], 0.123457);
         assert_eq!(cf["Force"][2], 1.5);
         assert_eq!(cf["ReferenceFrame"], "PSM1_base");
