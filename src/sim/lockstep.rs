@@ -21,7 +21,7 @@ use crate::operator::StopFlag;
 
 pub use super::transport::Motion;
 use super::transport::{
-    Following, Transport, arm_server, assemble, host_port, stop_both, streamer,
+    Following, GuardRecord, Transport, arm_server, assemble, host_port, stop_both, streamer,
 };
 
 /// Why the lockstep rig could not go on.
@@ -64,6 +64,8 @@ pub struct Lockstep<L: Link> {
     pins: RigPins,
     clock: VirtualClock,
     period: Duration,
+    /// What the motion guards did since the trial last asked.
+    guards: Vec<GuardRecord>,
 }
 
 impl<L: Link> Lockstep<L> {
@@ -98,6 +100,7 @@ impl<L: Link> Lockstep<L> {
             pins: parts.pins,
             period: config.period(),
             clock,
+            guards: Vec::new(),
         })
     }
 
@@ -184,7 +187,8 @@ impl<L: Link> Lockstep<L> {
                 return Err(LockstepError::Timeout(following.limit));
             }
             for e in self.tick()? {
-                if let Some(m) = following.on_event(e)? {
+                let now = self.clock.now();
+                if let Some(m) = following.on_event(e, now, &mut self.guards)? {
                     return Ok(m);
                 }
             }
@@ -239,6 +243,10 @@ impl<L: Link> Transport for Lockstep<L> {
 
     fn take_events(&mut self) -> RigEvents {
         self.rig.take_events()
+    }
+
+    fn take_guard_events(&mut self) -> Vec<GuardRecord> {
+        std::mem::take(&mut self.guards)
     }
 
     fn setpoint(&mut self, id: ArmId) -> Option<Setpoint> {

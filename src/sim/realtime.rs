@@ -21,7 +21,7 @@ use untangle_hil::world::{Arm as WorldArm, World};
 
 use super::lockstep::LockstepError;
 use super::transport::{
-    Following, Motion, Transport, arm_server, assemble, host_port, stop_both, streamer,
+    Following, GuardRecord, Motion, Transport, arm_server, assemble, host_port, stop_both, streamer,
 };
 use crate::clock::{Clock, MonotonicClock};
 use crate::dvrk::runner::{self, LoopStats, RunningServo};
@@ -47,6 +47,8 @@ pub struct RealTime<L: Link + 'static> {
     status: Option<Status>,
     stats: RealTimeStats,
     rate_hz: f64,
+    /// What the motion guards did since the trial last asked.
+    guards: Vec<GuardRecord>,
 }
 
 impl<L: Link + 'static> RealTime<L> {
@@ -105,6 +107,7 @@ impl<L: Link + 'static> RealTime<L> {
                 ..RealTimeStats::default()
             },
             rate_hz: config.rate_hz,
+            guards: Vec::new(),
         })
     }
 
@@ -276,7 +279,7 @@ impl<L: Link + 'static> Transport for RealTime<L> {
                 return Err(LockstepError::Timeout(following.limit));
             }
             if let Some(e) = self.next_event(Duration::from_millis(1))?
-                && let Some(m) = following.on_event(e)?
+                && let Some(m) = following.on_event(e, self.clock.now(), &mut self.guards)?
             {
                 return Ok(m);
             }
@@ -309,6 +312,10 @@ impl<L: Link + 'static> Transport for RealTime<L> {
 
     fn take_events(&mut self) -> RigEvents {
         lock(&self.rig).take_events()
+    }
+
+    fn take_guard_events(&mut self) -> Vec<GuardRecord> {
+        std::mem::take(&mut self.guards)
     }
 
     /// From a status report newer than the call (reports come every few servo ticks).

@@ -17,6 +17,7 @@ use super::lockstep::Lockstep;
 use super::perceive::{Eyes, SourceSpec};
 use super::realtime::{RealTime, RealTimeStats};
 use super::setup::Setup;
+use super::transport::GuardRecord;
 use super::trial::{self, Controls, Decision, TrialLog, TrialReport, TrialSpec};
 use crate::clock::{Clock, MonotonicClock, VirtualClock};
 use crate::dvrk::servo::ArmId;
@@ -30,6 +31,7 @@ use untangle_hil::robot::link::PipeEnd;
 pub const TOPIC_TRIAL: &str = "/sim/trial";
 pub const TOPIC_CABLE: &str = "/hil/cable";
 pub const TOPIC_CLOSE: &str = "/hil/close";
+pub const TOPIC_GUARD: &str = "/servo/guard";
 pub const TOPIC_DECISION: &str = "/perception/decision";
 pub const TOPIC_TRANSITION: &str = "/chart/transition";
 pub const TOPIC_FAULT: &str = "/fault";
@@ -136,6 +138,11 @@ impl TrialLog for Recording<'_> {
     fn closes(&mut self, closes: &[CloseSnapshot]) {
         for c in closes {
             self.tx.json(TOPIC_CLOSE, ns(c.t), c);
+        }
+    }
+    fn guards(&mut self, guards: &[GuardRecord]) {
+        for g in guards {
+            self.tx.json(TOPIC_GUARD, ns(g.t), g);
         }
     }
 }

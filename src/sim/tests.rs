@@ -154,6 +154,7 @@ fn two_lockstep_runs_of_one_seed_write_identical_logs_and_replay_agrees() {
 
 /// The log's jaw closes: every catch follows a start of its jaw's close (taken before the
 /// frame, so earlier) since its last catch, and names the strands held; a start names none.
+/// And its contact stops (`/servo/guard`): there are some, and each jaw that stopped closes.
 fn closes_are_recorded_in_pairs(log: &std::path::Path) {
     let msgs = crate::record::read(log).unwrap();
     let closes: Vec<serde_json::Value> = msgs
@@ -188,6 +189,29 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         }
     }
     assert!(caught >= 2, "{caught} catches in {} closes", closes.len());
+    // The contact stops: each is followed by its jaw's close (PSM1 is the left arm).
+    let stops: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == super::run::TOPIC_GUARD)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert!(
+        stops.iter().any(|g| g["event"] == "contact_stop"),
+        "no contact stop in {} guard records",
+        stops.len()
+    );
+    for g in &stops {
+        assert_eq!(g["event"], "contact_stop", "{g}");
+        assert!(g["value"].as_f64().is_some_and(f64::is_finite), "{g}");
+        let arm = if g["arm"] == "PSM1" { "left" } else { "right" };
+        let t = g["t"].as_f64().unwrap();
+        let closes_after = closes.iter().any(|c| {
+            c["arm"] == arm
+                && c["phase"] == "began"
+                && (t..t + 10.0).contains(&c["t"].as_f64().unwrap())
+        });
+        assert!(closes_after, "a contact stop with no close after it: {g}");
+    }
 }
 
 /// Copies the flight log `from` to `to` without the servo's topics, passing each JSON

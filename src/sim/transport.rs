@@ -4,6 +4,7 @@
 //! world stepped in real time). The trial, the referee, the flight log and Table I are
 //! the same code over either.
 
+use serde::Serialize;
 use std::time::Duration;
 
 use untangle_hil::pins::{RigPins, SimPin};
@@ -51,6 +52,8 @@ pub trait Transport {
     fn dwell(&mut self, seconds: f64) -> Result<Option<Fault>, LockstepError>;
     /// The jaw events since the last call (the referee reads them after every motion).
     fn take_events(&mut self) -> RigEvents;
+    /// What the motion guards did since the last call.
+    fn take_guard_events(&mut self) -> Vec<GuardRecord>;
     /// The servo's current setpoint of `id` (after bring-up).
     fn setpoint(&mut self, id: ArmId) -> Option<Setpoint>;
     /// The servo's latched fault, if any.
@@ -129,6 +132,38 @@ pub(super) fn assemble<L: Link, T: RobotTransport>(
     })
 }
 
+/// What a motion guard did (`motion::guard`), as the flight log records it
+/// (`/servo/guard`).
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct GuardRecord {
+    /// Transport time when the host saw the event (s).
+    pub t: f64,
+    pub arm: &'static str,
+    /// `contact_stop`, `blind` or `pull_stop`.
+    pub event: &'static str,
+    /// The floor's height along the table normal (m, base frame) of a contact stop; the
+    /// force change of a pull stop (N).
+    pub value: Option<f64>,
+}
+
+impl GuardRecord {
+    /// The record of a guard's servo event at time `t` (`None`: another event).
+    pub fn of(e: &Event, t: Duration) -> Option<Self> {
+        let (id, event, value) = match *e {
+            Event::ContactStop(id, floor_m) => (id, "contact_stop", Some(floor_m)),
+            Event::GuardBlind(id) => (id, "blind", None),
+            Event::PullStop(id, change_n) => (id, "pull_stop", Some(change_n)),
+            _ => return None,
+        };
+        Some(Self {
+            t: t.as_secs_f64(),
+            arm: id.name(),
+            event,
+            value,
+        })
+    }
+}
+
 /// Which arms of one follow still have a trajectory to finish.
 pub(super) struct Following {
     pending: [bool; 2],
@@ -163,22 +198,27 @@ impl Following {
         self.pending.iter().any(|&p| p)
     }
 
-    /// Reads one servo event: `Some` when it ends the follow (a fault), an error when the
-    /// servo refused the request.
-    pub fn on_event(&mut self, e: Event) -> Result<Option<Motion>, LockstepError> {
+    /// Reads one servo event seen at `t`: `Some` when it ends the follow (a fault), an
+    /// error when the servo refused the request. A guard's event goes to `guards`.
+    pub fn on_event(
+        &mut self,
+        e: Event,
+        t: Duration,
+        guards: &mut Vec<GuardRecord>,
+    ) -> Result<Option<Motion>, LockstepError> {
+        if let Some(g) = GuardRecord::of(&e, t) {
+            if g.event == "blind" {
+                tracing::warn!(
+                    arm = g.arm,
+                    "guarded motion without a force reading (spatial/measured_cf)"
+                );
+            }
+            guards.push(g);
+        }
         match e {
             Event::TrajectoryDone(id) => self.pending[id.index()] = false,
             Event::Faulted(f) => return Ok(Some(Motion::Faulted(f))),
             Event::Refused(r) => return Err(LockstepError::Refused(format!("{r:?}"))),
-            Event::GuardBlind(id) => {
-                tracing::warn!(arm = ?id, "guarded descent without a force reading (spatial/measured_cf)")
-            }
-            Event::ContactStop(id, floor_m) => {
-                tracing::debug!(arm = ?id, floor_m, "descent stopped on contact")
-            }
-            Event::PullStop(id, change_n) => {
-                tracing::debug!(arm = ?id, change_n, "pull stopped at its force limit")
-            }
             _ => {}
         }
         Ok(None)

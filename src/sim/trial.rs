@@ -23,7 +23,7 @@ use super::oracle::Truth;
 use super::perceive::{Eyes, Seen};
 use super::reference::{ReferenceError, reference_frame};
 use super::setup::Setup;
-use super::transport::{Motion, Transport};
+use super::transport::{GuardRecord, Motion, Transport};
 use crate::dvrk::servo::ArmId;
 use crate::motion::plan::{Primitive, limit_pull, plan_bilateral};
 use crate::motion::trajectory::Trajectory;
@@ -84,6 +84,8 @@ pub trait TrialLog {
     /// The world at each jaw close during a motion (the HIL's ground truth, so that a bad
     /// grasp can be traced to where the jaw and the cable were when it closed).
     fn closes(&mut self, _closes: &[CloseSnapshot]) {}
+    /// What the motion guards did during a motion (the contact stop, the pull limit).
+    fn guards(&mut self, _guards: &[GuardRecord]) {}
     /// I_ref (Eq. 4), rendered at setup for learned SPiDERMan.
     fn reference(&mut self, _frame: &RgbImage) {}
 }
@@ -317,6 +319,7 @@ pub fn run<T: Transport>(
             let motion = rig.follow(trajectories, &stop)?;
             let events = rig.take_events();
             log.closes(&events.closes);
+            log.guards(&rig.take_guard_events());
             if events.penetration && !penetrated {
                 log.fault(
                     rig.now().as_secs_f64(),
@@ -418,6 +421,7 @@ pub fn run<T: Transport>(
     };
     let settle_events = rig.take_events();
     log.closes(&settle_events.closes);
+    log.guards(&rig.take_guard_events());
     penetrated |= settle_events.penetration;
     min_gap = min_gap.min(settle_events.min_gap);
     let verdict = rig.with_world(|w| {
