@@ -117,6 +117,9 @@ pub struct SimArgs {
     /// `motion::plan::CONTACT_STOP_N`).
     #[arg(long, value_name = "N")]
     contact_stop: Option<f64>,
+    /// After contact a descent goes MM further before the jaw closes (default 0).
+    #[arg(long, value_name = "MM")]
+    contact_overshoot: Option<f64>,
     /// A Reidemeister move's pull stops where the force on the tool has changed by N
     /// newtons (default: the paper's, all the way).
     #[arg(long, value_name = "N")]
@@ -295,6 +298,12 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         }
         Some(n) => setup.motion.contact_stop_n = (n > 0.0).then_some(n),
         None => {}
+    }
+    if let Some(mm) = args.contact_overshoot {
+        if !(mm.is_finite() && (0.0..=10.0).contains(&mm)) {
+            anyhow::bail!("--contact-overshoot {mm}: must be 0 to 10 mm");
+        }
+        setup.motion.contact_overshoot_m = mm * 1e-3;
     }
     if let Some(n) = args.reidemeister_pull_limit {
         if !(n.is_finite() && n > 0.0) {

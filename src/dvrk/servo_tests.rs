@@ -207,6 +207,7 @@ fn the_servo_tick_allocates_nothing() {
         segment: 0,
         up: Vector3::x(),
         stop_force_n: 0.1,
+        overshoot_m: 0.0,
     });
     rig.handle
         .requests
@@ -261,6 +262,7 @@ fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
         segment: 1,
         up: Vector3::z(),
         stop_force_n: 0.1,
+        overshoot_m: 0.0,
     });
     rig.handle
         .requests

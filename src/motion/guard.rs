@@ -32,6 +32,8 @@ pub struct ContactGuard {
     pub up: Vector3<f64>,
     /// Change of the contact force's magnitude that stops the descent (N).
     pub stop_force_n: f64,
+    /// How much further the descent goes after contact (m): 0 stops where it was felt.
+    pub overshoot_m: f64,
 }
 
 /// What happened to the guard in one tick.
@@ -195,7 +197,7 @@ impl GuardState {
                     return (target, Some(GuardEvent::Blind));
                 }
                 (Some(t), Some(f)) if (f - t).norm() > guard.stop_force_n => {
-                    let floor_m = guard.up.dot(&prev.translation);
+                    let floor_m = guard.up.dot(&prev.translation) - guard.overshoot_m;
                     self.floor = Some(floor_m);
                     event = Some(GuardEvent::Contact { floor_m });
                 }
@@ -235,6 +237,7 @@ mod tests {
         segment: 1,
         up: Vector3::new(0.0, 0.0, 1.0),
         stop_force_n: 0.1,
+        overshoot_m: 0.0,
     };
 
     /// A descent from 20 to 2 mm in segment 1, a close at 2 mm (segment 2), a lift to
@@ -371,6 +374,26 @@ mod tests {
         let (sent, events) = run(100.0);
         assert!(events.is_empty());
         assert!((pulled(&sent) - 0.02).abs() < 1e-12);
+    }
+
+    /// With an overshoot the descent goes that much further after contact, and no more.
+    #[test]
+    fn an_overshoot_lowers_the_floor_by_itself() {
+        let guard = ContactGuard {
+            overshoot_m: 0.0015,
+            ..GUARD
+        };
+        let mut state = GuardState::default();
+        let zero = Some(Vector3::zeros());
+        let _ = state.apply(&guard, Some(1), &at(0.02), at(0.019), zero);
+        let (out, e) = state.apply(&guard, Some(1), &at(0.006), at(0.005), Some(Vector3::z()));
+        match e {
+            Some(GuardEvent::Contact { floor_m }) => assert!((floor_m - 0.0045).abs() < 1e-12),
+            other => panic!("expected a contact stop, got {other:?}"),
+        }
+        assert_eq!(out.translation.z, 0.005);
+        let (out, _) = state.apply(&guard, Some(1), &out, at(0.003), Some(Vector3::z()));
+        assert!((out.translation.z - 0.0045).abs() < 1e-12);
     }
 
     /// After the lift has risen above the floor, a later lowering (the place) goes

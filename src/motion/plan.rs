@@ -101,6 +101,8 @@ pub struct MotionConfig {
     /// The grasp's descent stops where the force on the tool changes by this much (N;
     /// [`super::guard`]); `None`: every descent goes to `grasp_height_m`.
     pub contact_stop_n: Option<f64>,
+    /// How much further a descent goes after it felt contact (m).
+    pub contact_overshoot_m: f64,
     /// A Reidemeister move's pull stops where the force on the tool has changed by this
     /// much (N; [`super::guard::PullLimit`]); `None`: the paper's, all the way.
     pub reidemeister_pull_limit_n: Option<f64>,
@@ -124,6 +126,7 @@ impl Default for MotionConfig {
             max_jaw_speed: 4.0,
             max_jaw_accel: 20.0,
             contact_stop_n: Some(CONTACT_STOP_N),
+            contact_overshoot_m: 0.0,
             reidemeister_pull_limit_n: None,
             durations: Durations::default(),
         }
@@ -287,6 +290,7 @@ fn guarded(
             segment: DESCENT,
             up: table.up.into_inner(),
             stop_force_n,
+            overshoot_m: cfg.contact_overshoot_m,
         });
     }
     Ok(p)
