@@ -7,7 +7,8 @@ use clap::Args;
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
-use untangle::dataset::{DatasetKind, EpisodeConfig, write_dataset};
+use untangle::dataset::from_logs::{LogEpisodes, logs_in};
+use untangle::dataset::{DatasetKind, EpisodeConfig, Summary, write_dataset, write_states};
 
 #[derive(Args, Debug)]
 pub struct DatasetArgs {
@@ -30,6 +31,11 @@ pub struct DatasetArgs {
     /// record the state after it, before the Node Deletions.
     #[arg(long)]
     reidemeister: bool,
+    /// Instead of oracle episodes, label the pictures of these `untangle sim` log
+    /// directories (one episode per trial log; `--n` caps the items, `--seed` seeds LOKI's
+    /// crop offsets): the states the closed loop reached.
+    #[arg(long, value_name = "DIR", num_args = 1.., conflicts_with_all = ["steps", "reidemeister"])]
+    from_logs: Vec<PathBuf>,
 }
 
 pub fn run(a: DatasetArgs) -> Result<ExitCode> {
@@ -43,9 +49,27 @@ pub fn run(a: DatasetArgs) -> Result<ExitCode> {
         }),
     };
     let n = a.n;
-    let summary = write_dataset(a.kind, n, cfg, &a.out, |done| {
-        eprint!("\r{done}/{n}");
-    })
+    let progress = |done| eprint!("\r{done}/{n}");
+    let summary = if a.from_logs.is_empty() {
+        write_dataset(a.kind, n, cfg, &a.out, progress)
+    } else {
+        let logs = logs_in(&a.from_logs)?;
+        if logs.is_empty() {
+            anyhow::bail!("--from-logs: no .mcap trial logs in {:?}", a.from_logs);
+        }
+        let summary = Summary {
+            seed: a.seed,
+            ..Summary::default()
+        };
+        write_states(
+            a.kind,
+            n,
+            &mut LogEpisodes::new(logs),
+            summary,
+            &a.out,
+            progress,
+        )
+    }
     .with_context(|| format!("writing the {:?} dataset to {}", a.kind, a.out.display()))?;
     eprintln!();
     let secs = start.elapsed().as_secs_f64();

@@ -6,6 +6,7 @@
 //! [`write`] turns states into the three datasets (HULK scenes, LOKI crops, SPiDERMan
 //! scenes + pairs).
 
+pub mod from_logs;
 #[cfg(test)]
 mod model_tests;
 pub mod write;
@@ -20,7 +21,7 @@ use untangle_hil::scripted::{execute_node_deletion, execute_reidemeister, oracle
 use untangle_hil::topology::{GroundTruth, GroundTruthError, Projection};
 use untangle_hil::world::{World, WorldError};
 
-pub use write::{DatasetKind, Summary, write_dataset};
+pub use write::{DatasetKind, Summary, write_dataset, write_states};
 
 /// Tiers the training data draws from. Tier 5 holds the held-out classes (Sec. V-B).
 pub const TRAIN_TIERS: [u8; 4] = [1, 2, 3, 4];
@@ -60,6 +61,8 @@ pub enum DatasetError {
     Target { w: [[f64; 2]; 2] },
     #[error("dataset: --n must be at least 1")]
     Empty,
+    #[error("dataset: flight log {path}: {what}")]
+    Log { path: String, what: String },
 }
 
 /// Where a keypoint sits on the cable and which way the cable runs there.
@@ -221,43 +224,104 @@ impl Episodes {
             .renderer
             .render_world(world, &look)
             .map_err(|source| DatasetError::Render { seed, source })?;
-        let truth = GroundTruth::of(world, &self.camera)
-            .map_err(|source| DatasetError::Label { seed, source })?;
-        let proj = Projection::new(world.cable_points(), world.cable_radius(), &self.camera)
-            .ok_or(DatasetError::Label {
-                seed,
-                source: GroundTruthError::BehindCamera,
-            })?;
-        let nd = oracle_node_deletion(world, &self.camera);
-        let last = proj.px.len() - 1;
-        let end = |node: usize| {
-            let inner = if node == 0 { 1 } else { last - 1 };
-            point_on(&proj, node as f64, proj.px[inner] - proj.px[node])
-        };
-        let (l, r) = if proj.px[last].x < proj.px[0].x {
-            (last, 0)
-        } else {
-            (0, last)
-        };
-        let along = |at: f64| {
-            let i = (at.floor().max(0.0) as usize).min(last - 1);
-            point_on(&proj, at, proj.px[i + 1] - proj.px[i])
-        };
-        Ok(State {
+        let meta = StateMeta {
             episode,
             tier,
             world_seed: seed,
             step,
             reidemeister,
-            left: end(l),
-            right: end(r),
-            pull: nd.map(|n| along(n.pull_at)),
-            hold: nd.map(|n| along(n.hold_at)),
-            polyline: proj.px.iter().map(|p| [p.x, p.y]).collect(),
-            truth,
-            image,
-        })
+        };
+        label_state(world, &self.camera, image, meta)
     }
+}
+
+impl StateSource for Episodes {
+    fn next_states(&mut self) -> Result<Option<Vec<State>>, DatasetError> {
+        self.next_episode().map(Some)
+    }
+
+    fn counts(&self) -> SourceCounts {
+        SourceCounts {
+            skipped_per_tier: self.skipped,
+            failed_node_deletions: self.failed_steps,
+            failed_reidemeisters: self.failed_reidemeisters,
+        }
+    }
+}
+
+/// Where a state came from (the label line's bookkeeping fields).
+#[derive(Clone, Copy, Debug)]
+pub struct StateMeta {
+    pub episode: u64,
+    pub tier: u8,
+    pub world_seed: u64,
+    pub step: usize,
+    pub reidemeister: bool,
+}
+
+/// The labels of `world`'s cable as `camera` sees it, with the picture `image` of it:
+/// ground truth, endpoints, BRUCE's pull and hold, the projected centre line.
+pub fn label_state(
+    world: &World,
+    camera: &Camera,
+    image: image::RgbImage,
+    meta: StateMeta,
+) -> Result<State, DatasetError> {
+    let seed = meta.world_seed;
+    let truth =
+        GroundTruth::of(world, camera).map_err(|source| DatasetError::Label { seed, source })?;
+    let proj = Projection::new(world.cable_points(), world.cable_radius(), camera).ok_or(
+        DatasetError::Label {
+            seed,
+            source: GroundTruthError::BehindCamera,
+        },
+    )?;
+    let nd = oracle_node_deletion(world, camera);
+    let last = proj.px.len() - 1;
+    let end = |node: usize| {
+        let inner = if node == 0 { 1 } else { last - 1 };
+        point_on(&proj, node as f64, proj.px[inner] - proj.px[node])
+    };
+    let (l, r) = if proj.px[last].x < proj.px[0].x {
+        (last, 0)
+    } else {
+        (0, last)
+    };
+    let along = |at: f64| {
+        let i = (at.floor().max(0.0) as usize).min(last - 1);
+        point_on(&proj, at, proj.px[i + 1] - proj.px[i])
+    };
+    Ok(State {
+        episode: meta.episode,
+        tier: meta.tier,
+        world_seed: seed,
+        step: meta.step,
+        reidemeister: meta.reidemeister,
+        left: end(l),
+        right: end(r),
+        pull: nd.map(|n| along(n.pull_at)),
+        hold: nd.map(|n| along(n.hold_at)),
+        polyline: proj.px.iter().map(|p| [p.x, p.y]).collect(),
+        truth,
+        image,
+    })
+}
+
+/// Failures a state source counted and went past.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SourceCounts {
+    pub skipped_per_tier: [usize; 4],
+    pub failed_node_deletions: usize,
+    pub failed_reidemeisters: usize,
+}
+
+/// Where a dataset's states come from: oracle episodes in the HIL world ([`Episodes`]) or
+/// closed-loop flight logs ([`from_logs::LogEpisodes`]).
+pub trait StateSource {
+    /// The next episode's states (empty when its scene was skipped); `None` when the
+    /// source has no more.
+    fn next_states(&mut self) -> Result<Option<Vec<State>>, DatasetError>;
+    fn counts(&self) -> SourceCounts;
 }
 
 /// The pixel of cable position `at` (node units) and the orientation of `dir` there.

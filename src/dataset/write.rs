@@ -1,7 +1,7 @@
 //! The three datasets on disk (format: `models/README.md`): PNGs plus one `labels.jsonl`
 //! (one JSON object a line) and a `summary.json`; SPiDERMan adds `pairs.jsonl`.
 
-use super::{CablePoint, DatasetError, EpisodeConfig, Episodes, State, wrap180};
+use super::{CablePoint, DatasetError, EpisodeConfig, Episodes, State, StateSource, wrap180};
 use crate::perception::Px;
 use crate::perception::loki::{CENTRE, GAMMA, INPUT, crop_centre, crop_into};
 use rand::{Rng, SeedableRng};
@@ -113,6 +113,26 @@ pub fn write_dataset(
     n: usize,
     cfg: EpisodeConfig,
     out: &Path,
+    progress: impl FnMut(usize),
+) -> Result<Summary, DatasetError> {
+    let mut eps = Episodes::new(cfg)?;
+    let summary = Summary {
+        seed: cfg.seed,
+        steps: cfg.steps,
+        reidemeister: cfg.reidemeister.is_some(),
+        ..Summary::default()
+    };
+    write_states(kind, n, &mut eps, summary, out, progress)
+}
+
+/// Writes up to `n` items of `kind` from `source`'s states into `out` (until `source`
+/// runs out); `summary` brings the source's settings, the counts are filled in here.
+pub fn write_states(
+    kind: DatasetKind,
+    n: usize,
+    source: &mut dyn StateSource,
+    mut summary: Summary,
+    out: &Path,
     mut progress: impl FnMut(usize),
 ) -> Result<Summary, DatasetError> {
     if n == 0 {
@@ -135,19 +155,14 @@ pub fn write_dataset(
         )),
         _ => None,
     };
-    let mut eps = Episodes::new(cfg)?;
-    let mut crop_rng = ChaCha8Rng::seed_from_u64(cfg.seed ^ 0x10c1_c809);
+    let mut crop_rng = ChaCha8Rng::seed_from_u64(summary.seed ^ 0x10c1_c809);
     let mut crop = vec![0f32; 3 * INPUT * INPUT];
-    let mut summary = Summary {
-        kind: format!("{kind:?}").to_lowercase(),
-        seed: cfg.seed,
-        steps: cfg.steps,
-        reidemeister: cfg.reidemeister.is_some(),
-        ..Summary::default()
-    };
+    summary.kind = format!("{kind:?}").to_lowercase();
     let mut knots = std::collections::BTreeSet::new();
     while summary.items < n {
-        let states = eps.next_episode()?;
+        let Some(states) = source.next_states()? else {
+            break;
+        };
         summary.episodes += 1;
         let mut prev_id: Option<(usize, f64)> = None;
         for state in &states {
@@ -235,9 +250,10 @@ pub fn write_dataset(
     if let Some(w) = pairs.as_mut() {
         w.flush().map_err(io(&pairs_path))?;
     }
-    summary.skipped_per_tier = eps.skipped;
-    summary.failed_node_deletions = eps.failed_steps;
-    summary.failed_reidemeisters = eps.failed_reidemeisters;
+    let counts = source.counts();
+    summary.skipped_per_tier = counts.skipped_per_tier;
+    summary.failed_node_deletions = counts.failed_node_deletions;
+    summary.failed_reidemeisters = counts.failed_reidemeisters;
     summary.knots = knots.into_iter().collect();
     let path = out.join("summary.json");
     let json = serde_json::to_string_pretty(&summary).expect("summary serialises");

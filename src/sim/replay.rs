@@ -145,13 +145,7 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
                     .ok_or_else(|| "not JSON".to_string())
                     .and_then(|v| cable_points(&v))
                     .map_err(|e| bad(format!("{TOPIC_CABLE} message {}: {e}", m.sequence)))?;
-                // Generated cables keep the default segment length but may be longer
-                // than the default node count (tight knots that do not fit 15 cm).
-                let mut params = WorldParams::default();
-                let seg = params.cable.length / (params.cable.nodes - 1) as f64;
-                params.cable.nodes = pts.len();
-                params.cable.length = seg * pts.len().saturating_sub(1) as f64;
-                let world = World::with_cable(params, &pts)
+                let world = world_of_cable(&pts)
                     .map_err(|e| bad(format!("{TOPIC_CABLE} message {}: {e}", m.sequence)))?;
                 truth = Truth::of(&world, &setup.camera);
             }
@@ -254,9 +248,20 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
     })
 }
 
+/// A world holding a logged cable (jaws at home), for labelling it as the HIL did.
+pub fn world_of_cable(pts: &[Point3<f64>]) -> Result<World, untangle_hil::world::WorldError> {
+    // Generated cables keep the default segment length but may be longer than the default
+    // node count (tight knots that do not fit 15 cm).
+    let mut params = WorldParams::default();
+    let seg = params.cable.length / (params.cable.nodes - 1) as f64;
+    params.cable.nodes = pts.len();
+    params.cable.length = seg * pts.len().saturating_sub(1) as f64;
+    World::with_cable(params, pts)
+}
+
 /// The cable's nodes from a `/hil/cable` message: `{"points": [[x, y, z], ...]}` in m,
 /// at least two finite points.
-fn cable_points(v: &Value) -> Result<Vec<Point3<f64>>, String> {
+pub fn cable_points(v: &Value) -> Result<Vec<Point3<f64>>, String> {
     let points = v["points"]
         .as_array()
         .ok_or("no \"points\" array")?

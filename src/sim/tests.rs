@@ -145,11 +145,48 @@ fn two_lockstep_runs_of_one_seed_write_identical_logs_and_replay_agrees() {
     );
     assert_eq!(a.report.verdict, b.report.verdict);
     closes_are_recorded_in_pairs(&a.log);
+    log_states_are_what_the_oracle_saw(&a.log, &setup);
 
     let r = replay(&a.log).unwrap();
     assert_eq!(r.divergence, None);
     assert_eq!(r.decisions, a.report.decisions);
     assert!(r.transitions >= 1);
+}
+
+/// `dataset --from-logs` labels each picture of the log with the cable logged with it: one
+/// state per decision (and the last picture), the scene's knot, and labels that agree
+/// with what the oracle's eyes (the same ground truth, 1.5 px noise) saw at each decision.
+fn log_states_are_what_the_oracle_saw(log: &std::path::Path, setup: &Setup) {
+    let states = crate::dataset::from_logs::states_of_log(log, 4, &setup.camera).unwrap();
+    let msgs = crate::record::read(log).unwrap();
+    let decisions: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == super::run::TOPIC_DECISION)
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert!(states.len() == decisions.len() || states.len() == decisions.len() + 1);
+    let (world, _) = scene_for(1, 7, 0).unwrap();
+    let knot = world.knots()[0].name();
+    for (i, (s, d)) in states.iter().zip(&decisions).enumerate() {
+        assert_eq!((s.episode, s.tier, s.truth.knot.as_str()), (4, 1, knot));
+        assert_eq!((s.step, s.reidemeister), (i.saturating_sub(1), i > 0));
+        for kp in d["seen"]["keypoints"].as_array().unwrap() {
+            let label = match kp[0].as_str().unwrap() {
+                "left" => s.left,
+                "right" => s.right,
+                "pull" => s.pull.unwrap(),
+                "hold" => s.hold.unwrap(),
+                other => panic!("keypoint {other}"),
+            };
+            let seen = [kp[1][0].as_f64().unwrap(), kp[1][1].as_f64().unwrap()];
+            let err = (seen[0] - label.px[0]).hypot(seen[1] - label.px[1]);
+            assert!(
+                err < 8.0,
+                "decision {i}: {kp} against the label {:?}",
+                label.px
+            );
+        }
+    }
 }
 
 /// The log's jaw closes: every catch follows a start of its jaw's close (taken before the
