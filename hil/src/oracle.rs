@@ -47,6 +47,10 @@ pub struct NodeDeletion {
     pub hold_at: f64,
     /// The crossing being deleted (index into the graph's vertices).
     pub vertex: usize,
+    /// Where the under strand (pulled) and the over strand (held) pass that crossing
+    /// (node units): the grasps are offsets from these.
+    pub under_at: f64,
+    pub over_at: f64,
 }
 
 /// Offsets from the crossing tried for the grasp points (m along the cable): about one
@@ -79,6 +83,8 @@ pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<N
         pull_at,
         hold_at,
         vertex: vi,
+        under_at: under.at,
+        over_at: over.at,
     })
 }
 
