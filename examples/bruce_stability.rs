@@ -4,7 +4,8 @@
 //! reads the picture cannot tell those copies apart, so the spread of the label across
 //! them is error no image model can remove from a metric taken against the label.
 //!
-//! `cargo run --release --example bruce_stability -- SIGMA_MM K DIR…` prints, over all
+//! `cargo run --release --example bruce_stability -- [--soft-mean TAU_PX] SIGMA_MM K DIR…`
+//! (BRUCE's rule, or the experimental `OffsetRule::SoftMean`) prints, over all
 //! states with a Node Deletion, the median and 90th percentile of the pull and hold
 //! moves (px) and the share of copies where each moved more than 8 px (the issue's
 //! target), whether those moves kept BRUCE's crossing (another grasp offset or side) or
@@ -20,7 +21,7 @@ use untangle::record::read;
 use untangle::sim::replay::{cable_points, world_of_cable};
 use untangle::sim::run::TOPIC_CABLE;
 use untangle_hil::camera::Camera;
-use untangle_hil::oracle::bruce;
+use untangle_hil::oracle::{OffsetRule, bruce_with};
 use untangle_hil::topology::{CrossingGraph, Projection};
 
 /// BRUCE's pull, hold and the pixel of the crossing it deletes.
@@ -32,13 +33,13 @@ struct Label {
     over_at: f64,
 }
 
-fn label(pts: &[Point3<f64>], camera: &Camera) -> Result<Option<Label>> {
+fn label(pts: &[Point3<f64>], camera: &Camera, rule: OffsetRule) -> Result<Option<Label>> {
     let world = world_of_cable(pts)?;
     let proj = Projection::new(world.cable_points(), world.cable_radius(), camera)
         .context("a cable node is behind the camera")?;
     let graph = CrossingGraph::of(&proj);
     Ok(
-        bruce(&proj, &graph, world.cable().segment_length()).map(|nd| Label {
+        bruce_with(&proj, &graph, world.cable().segment_length(), rule).map(|nd| Label {
             pull: [nd.pull.x, nd.pull.y],
             hold: [nd.hold.x, nd.hold.y],
             crossing: graph.vertices[nd.vertex].px,
@@ -69,14 +70,25 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let [sigma, k, dirs @ ..] = args.as_slice() else {
-        bail!(
-            "usage: bruce_stability SIGMA_MM K DIR… (got {} arguments)",
-            args.len()
-        );
+    let usage = "usage: bruce_stability [--soft-mean TAU_PX] SIGMA_MM K DIR…";
+    let (rule, args) = match args.first().map(String::as_str) {
+        Some("--soft-mean") => {
+            let tau = args.get(1).context("--soft-mean TAU_PX")?;
+            let tau_px: f64 = tau
+                .parse()
+                .with_context(|| format!("--soft-mean {tau:?}"))?;
+            if !(tau_px.is_finite() && tau_px > 0.0) {
+                bail!("--soft-mean {tau}: τ must be a positive number of pixels");
+            }
+            (OffsetRule::SoftMean { tau_px }, &args[2..])
+        }
+        _ => (OffsetRule::MostClearance, &args[..]),
+    };
+    let [sigma, k, dirs @ ..] = args else {
+        bail!("{usage} (got {} arguments)", args.len());
     };
     if dirs.is_empty() {
-        bail!("usage: bruce_stability SIGMA_MM K DIR… (no DIR)");
+        bail!("{usage} (no DIR)");
     }
     let sigma_m = sigma
         .parse::<f64>()
@@ -98,7 +110,7 @@ fn main() -> Result<()> {
         for m in read(log)?.iter().filter(|m| m.topic == TOPIC_CABLE) {
             let v: serde_json::Value = serde_json::from_slice(&m.data)?;
             let pts = cable_points(&v).map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;
-            let Some(base) = label(&pts, &camera)? else {
+            let Some(base) = label(&pts, &camera, rule)? else {
                 continue;
             };
             states += 1;
@@ -110,7 +122,7 @@ fn main() -> Result<()> {
                         Point3::new(p.x + dx, p.y + dy, p.z)
                     })
                     .collect();
-                match label(&moved, &camera)? {
+                match label(&moved, &camera, rule)? {
                     Some(l) => {
                         let (dp, dh) = (dist(l.pull, base.pull), dist(l.hold, base.hold));
                         pull.push(dp);
@@ -135,7 +147,7 @@ fn main() -> Result<()> {
     let over = |v: &[f64]| v.iter().filter(|&&d| d > 8.0).count() as f64 / v.len().max(1) as f64;
     let (po, ho) = (over(&pull), over(&hold));
     println!(
-        "{} logs, {states} states with a Node Deletion, {k} copies each at sigma {sigma} mm",
+        "{rule:?}: {} logs, {states} states with a Node Deletion, {k} copies each at sigma {sigma} mm",
         logs.len()
     );
     println!(

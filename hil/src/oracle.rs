@@ -61,8 +61,31 @@ const OFFSETS: [f64; 7] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
 /// and 1.5 mm fingers each) must fit side by side, or the arms collide (failure A).
 pub const MIN_SEPARATION: f64 = 0.012;
 
+/// How BRUCE places a grasp among [`OFFSETS`] from the crossing.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum OffsetRule {
+    /// The offset with the most image clearance: BRUCE's, the labels' and the oracle's.
+    /// Near ties flip under sub-pixel changes of the cable (`examples/bruce_stability.rs`).
+    MostClearance,
+    /// An experiment for a label that is continuous in the cable: on the side whose
+    /// offsets have the larger softmax sum of clearance / τ (px), the offsets' mean
+    /// weighted by that softmax. Offsets too near the pull do not count (if all are, the
+    /// most clearance).
+    SoftMean { tau_px: f64 },
+}
+
 /// BRUCE's next Node Deletion; `segment` is the cable's segment length (m).
 pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<NodeDeletion> {
+    bruce_with(proj, graph, segment, OffsetRule::MostClearance)
+}
+
+/// [`bruce`], placing its grasps by `rule`.
+pub fn bruce_with(
+    proj: &Projection,
+    graph: &CrossingGraph,
+    segment: f64,
+    rule: OffsetRule,
+) -> Option<NodeDeletion> {
     let ends = endpoints(proj);
     let from_start = ends.right_node == 0;
     let (vi, under) = graph
@@ -74,9 +97,14 @@ pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<N
     // Towards the right endpoint along the cable: decreasing index if it is node 0; the
     // pull grasps the edge exiting v on the far side.
     let toward_right = if from_start { -1.0 } else { 1.0 };
-    let pull_at = best_offset(proj, under.at, &[-toward_right], segment, None);
+    let place = |at, dirs: &[f64], away| match rule {
+        OffsetRule::MostClearance => best_offset(proj, at, dirs, segment, away),
+        OffsetRule::SoftMean { tau_px } => soft_mean_offset(proj, at, dirs, segment, away, tau_px)
+            .unwrap_or_else(|| best_offset(proj, at, dirs, segment, away)),
+    };
+    let pull_at = place(under.at, &[-toward_right], None);
     let away = Some((point_at(proj, pull_at), MIN_SEPARATION * proj.px_per_m));
-    let hold_at = best_offset(proj, over.at, &[-1.0, 1.0], segment, away);
+    let hold_at = place(over.at, &[-1.0, 1.0], away);
     Some(NodeDeletion {
         pull: point_at(proj, pull_at),
         hold: point_at(proj, hold_at),
@@ -115,6 +143,37 @@ pub fn clearance_px(proj: &Projection, at: f64, skip: f64) -> f64 {
     best
 }
 
+/// [`OffsetRule::SoftMean`]; `None` when no offset on any side is far enough from `away`.
+fn soft_mean_offset(
+    proj: &Projection,
+    at: f64,
+    dirs: &[f64],
+    segment: f64,
+    away: Option<(Point2<f64>, f64)>,
+    tau_px: f64,
+) -> Option<f64> {
+    let last = (proj.px.len() - 1) as f64;
+    let skip = 2.0 * proj.radius_px / proj.px_per_m / segment;
+    // (softmax sum, weighted sum of offsets) per side; the side with the larger sum wins.
+    let mut best: Option<(f64, f64)> = None;
+    for &d in dirs {
+        let (mut sum, mut weighted) = (0.0, 0.0);
+        for o in OFFSETS {
+            let cand = (at + d * o / segment).clamp(0.0, last);
+            if away.is_some_and(|(p, min)| (point_at(proj, cand) - p).norm() < min) {
+                continue;
+            }
+            let w = (clearance_px(proj, cand, skip).min(1e3) / tau_px).exp();
+            sum += w;
+            weighted += w * d * o;
+        }
+        if sum > 0.0 && best.is_none_or(|(s, _)| sum > s) {
+            best = Some((sum, weighted / sum));
+        }
+    }
+    best.map(|(_, mean)| (at + mean / segment).clamp(0.0, last))
+}
+
 /// The offset from `at` with the most clearance; with `away = (p, d)`, only offsets at
 /// least `d` px from `p` count (if none is, the farthest from `p`).
 fn best_offset(
@@ -148,4 +207,87 @@ fn best_offset(
         }
     }
     best.2
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A cable crossing itself once: along y = 0 from x = -120 to 120 px, up to y = -60,
+    /// back left to x = 60, then down x = 60 to y = 122 over the first strand (so the
+    /// crossing's lower side has more clearance); nodes 2 px apart, two of every three
+    /// nudged by ±`shift` px.
+    fn one_crossing(shift: f64) -> (Projection, f64) {
+        let mut pts = Vec::new();
+        let mut run = |from: (f64, f64), to: (f64, f64), depth: f64| {
+            let n = ((to.0 - from.0).abs() + (to.1 - from.1).abs()) / 2.0;
+            for k in 0..n as usize {
+                let f = k as f64 / n;
+                pts.push((
+                    from.0 + (to.0 - from.0) * f,
+                    from.1 + (to.1 - from.1) * f,
+                    depth,
+                ));
+            }
+        };
+        run((-120.0, 0.0), (120.0, 0.0), 2.0);
+        run((120.0, 0.0), (120.0, -60.0), 1.5);
+        run((120.0, -60.0), (60.0, -60.0), 1.5);
+        run((60.0, -60.0), (60.0, 122.0), 1.0);
+        let px_per_m = 2666.0;
+        let proj = Projection {
+            px: pts
+                .iter()
+                .enumerate()
+                .map(|(i, p)| Point2::new(p.0 + shift * ((i % 3) as f64 - 1.0), p.1))
+                .collect(),
+            depth: pts.iter().map(|p| p.2).collect(),
+            radius_px: 6.0,
+            px_per_m,
+        };
+        (proj, 2.0 / px_per_m)
+    }
+
+    /// The soft mean grasps on the same strands as BRUCE's rule, within its offsets, and
+    /// moves by a fraction of a pixel when the cable does (BRUCE's rule may jump).
+    #[test]
+    fn the_soft_mean_offset_is_within_the_offsets_and_continuous() {
+        let (proj, seg) = one_crossing(0.0);
+        let graph = CrossingGraph::of(&proj);
+        let rule = OffsetRule::SoftMean { tau_px: 3.0 };
+        let paper = bruce(&proj, &graph, seg).expect("a Node Deletion");
+        assert_eq!(
+            bruce_with(&proj, &graph, seg, OffsetRule::MostClearance),
+            Some(paper)
+        );
+        let soft = bruce_with(&proj, &graph, seg, rule).expect("a Node Deletion");
+        assert_eq!(
+            (soft.vertex, soft.under_at, soft.over_at),
+            (paper.vertex, paper.under_at, paper.over_at)
+        );
+        for (at, from) in [(soft.pull_at, soft.under_at), (soft.hold_at, soft.over_at)] {
+            let off_m = (at - from).abs() * seg;
+            assert!(
+                (OFFSETS[0] - 1e-9..=OFFSETS[6] + 1e-9).contains(&off_m),
+                "{off_m}"
+            );
+        }
+        assert!(
+            (soft.pull_at - soft.under_at).signum() == (paper.pull_at - paper.under_at).signum()
+        );
+        let (moved, _) = one_crossing(0.05);
+        let again = bruce_with(&moved, &CrossingGraph::of(&moved), seg, rule).unwrap();
+        assert!(
+            (again.pull - soft.pull).norm() < 0.5,
+            "{:?} {:?}",
+            again.pull,
+            soft.pull
+        );
+        assert!(
+            (again.hold - soft.hold).norm() < 0.5,
+            "{:?} {:?}",
+            again.hold,
+            soft.hold
+        );
+    }
 }
