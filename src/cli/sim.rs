@@ -117,6 +117,10 @@ pub struct SimArgs {
     /// `motion::plan::CONTACT_STOP_N`).
     #[arg(long, value_name = "N")]
     contact_stop: Option<f64>,
+    /// An experiment (`--perception oracle`): the oracle places pull and hold at the
+    /// softmax(clearance / TAU) mean of BRUCE's offsets instead of the most clearance.
+    #[arg(long, value_name = "TAU_PX")]
+    oracle_soft_offsets: Option<f64>,
     /// After contact a descent goes MM further before the jaw closes (default 0).
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
@@ -234,6 +238,7 @@ fn source_spec(args: &SimArgs) -> SourceSpec {
             reach_px: args.grasp_clearance,
             ..ClearanceConfig::default()
         }),
+        oracle_soft_tau_px: args.oracle_soft_offsets,
     }
 }
 
@@ -298,6 +303,11 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
         }
         Some(n) => setup.motion.contact_stop_n = (n > 0.0).then_some(n),
         None => {}
+    }
+    if let Some(tau) = args.oracle_soft_offsets
+        && !(tau.is_finite() && tau > 0.0)
+    {
+        anyhow::bail!("--oracle-soft-offsets {tau}: τ must be a positive number of pixels");
     }
     if let Some(mm) = args.contact_overshoot {
         if !(mm.is_finite() && (0.0..=10.0).contains(&mm)) {

@@ -15,6 +15,15 @@ use serde::Serialize;
 use untangle_statechart::{Observation, State};
 
 use super::oracle::{self, Truth};
+use untangle_hil::oracle::{OffsetRule, bruce_with};
+use untangle_hil::topology::CrossingGraph;
+
+/// The generated cables' segment length (m): they keep the default spacing
+/// (`sim::replay::world_of_cable`).
+fn default_segment_m() -> f64 {
+    let c = untangle_hil::world::WorldParams::default().cable;
+    c.length / (c.nodes - 1) as f64
+}
 use crate::perception::clearance::{self, ClearanceConfig};
 use crate::perception::config::ContourConfig;
 use crate::perception::spiderman::denser;
@@ -49,6 +58,11 @@ pub struct SourceSpec {
     /// it have none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clearance: Option<ClearanceConfig>,
+    /// An experiment: the oracle places pull and hold by `OffsetRule::SoftMean` with this
+    /// τ (px) instead of BRUCE's clearance argmax (`None`: BRUCE's; logs from before it
+    /// have none).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle_soft_tau_px: Option<f64>,
 }
 
 impl SourceSpec {
@@ -58,6 +72,10 @@ impl SourceSpec {
             "oracle" => Ok(Source::Oracle {
                 noise_px: self.oracle_noise,
                 rng: <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed),
+                offsets: match self.oracle_soft_tau_px {
+                    Some(tau_px) => OffsetRule::SoftMean { tau_px },
+                    None => OffsetRule::MostClearance,
+                },
             }),
             "learned" => {
                 let cfg = crate::perception::ModelConfig::default().with_dir(&self.models);
@@ -82,6 +100,8 @@ pub enum Source {
         /// Standard deviation of the pixel noise added to every oracle keypoint.
         noise_px: f64,
         rng: ChaCha8Rng,
+        /// How pull and hold are placed (BRUCE's rule unless an experiment says).
+        offsets: OffsetRule,
     },
 }
 
@@ -229,16 +249,25 @@ impl Eyes {
                 let k = perception.keypoints(frame)?;
                 Ok([k.left.point, k.right.point, k.pull.point, k.hold.point])
             }
-            Source::Oracle { noise_px, rng } => {
+            Source::Oracle {
+                noise_px,
+                rng,
+                offsets,
+            } => {
                 let t = truth.ok_or(SeeError::NoTruth)?;
                 let l = &t.labels;
                 let px = |p: [f64; 2]| Px::new(p[0], p[1]);
+                let oracle = match *offsets {
+                    OffsetRule::MostClearance => l.oracle.map(|o| (px(o.pull), px(o.hold))),
+                    rule => {
+                        let graph = CrossingGraph::of(&t.projection);
+                        bruce_with(&t.projection, &graph, default_segment_m(), rule)
+                            .map(|nd| (nd.pull, nd.hold))
+                    }
+                };
                 // No next Node Deletion (no under-crossing from the right end): the
                 // endpoints stand in, as a network must answer something.
-                let (pull, hold) = l
-                    .oracle
-                    .map(|o| (px(o.pull), px(o.hold)))
-                    .unwrap_or((px(l.endpoints.right), px(l.endpoints.left)));
+                let (pull, hold) = oracle.unwrap_or((px(l.endpoints.right), px(l.endpoints.left)));
                 let mut out = [px(l.endpoints.left), px(l.endpoints.right), pull, hold];
                 for p in &mut out {
                     *p = oracle::jitter(*p, *noise_px, rng);

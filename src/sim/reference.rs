@@ -134,6 +134,7 @@ mod tests {
             oracle_noise: 0.0,
             clearance: None,
             models: "models".into(),
+            oracle_soft_tau_px: None,
         };
         let mut eyes = Eyes::new(spec.build(1).unwrap(), setup.contour.clone());
         assert!(eyes.wants_reference());

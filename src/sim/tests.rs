@@ -42,6 +42,7 @@ fn oracle() -> SourceSpec {
         oracle_noise: 1.5,
         clearance: None,
         models: "models".into(),
+        oracle_soft_tau_px: None,
     }
 }
 
@@ -90,6 +91,14 @@ fn the_clearance_check_is_recorded_in_the_perception_spec_and_old_logs_read_as_o
     let old = serde_json::json!({"mode": "learned", "oracle_noise": 0.0, "models": "models"});
     let spec: SourceSpec = serde_json::from_value(old).unwrap();
     assert_eq!(spec.clearance, None);
+    // Nor the soft-offset oracle experiment, which also leaves no field when off.
+    assert_eq!(spec.oracle_soft_tau_px, None);
+    assert!(
+        serde_json::to_value(oracle())
+            .unwrap()
+            .get("oracle_soft_tau_px")
+            .is_none()
+    );
     // Off leaves no field (the log reads as before); on round-trips every setting.
     assert!(
         serde_json::to_value(oracle())
