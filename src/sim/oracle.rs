@@ -19,6 +19,13 @@ use untangle_hil::world::World;
 
 use crate::perception::Px;
 
+/// The generated cables' segment length (m): they keep the default node spacing, and
+/// tight knots get more nodes rather than longer segments.
+pub fn default_segment_m() -> f64 {
+    let c = untangle_hil::world::WorldParams::default().cable;
+    c.length / (c.nodes - 1) as f64
+}
+
 /// The ground truth one decision reads.
 pub struct Truth {
     pub labels: GroundTruth,

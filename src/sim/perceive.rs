@@ -15,15 +15,6 @@ use serde::Serialize;
 use untangle_statechart::{Observation, State};
 
 use super::oracle::{self, Truth};
-use untangle_hil::oracle::{OffsetRule, bruce_with};
-use untangle_hil::topology::CrossingGraph;
-
-/// The generated cables' segment length (m): they keep the default spacing
-/// (`sim::replay::world_of_cable`).
-fn default_segment_m() -> f64 {
-    let c = untangle_hil::world::WorldParams::default().cable;
-    c.length / (c.nodes - 1) as f64
-}
 use crate::perception::clearance::{self, ClearanceConfig};
 use crate::perception::config::ContourConfig;
 use crate::perception::spiderman::denser;
@@ -32,6 +23,8 @@ use crate::perception::{
     PerceptionError, Px, contour, grasp,
 };
 use crate::planner::{Grasp, Needs};
+use untangle_hil::oracle::{OffsetRule, bruce_with};
+use untangle_hil::topology::CrossingGraph;
 
 #[derive(Debug, thiserror::Error)]
 pub enum SeeError {
@@ -261,7 +254,7 @@ impl Eyes {
                     OffsetRule::MostClearance => l.oracle.map(|o| (px(o.pull), px(o.hold))),
                     rule => {
                         let graph = CrossingGraph::of(&t.projection);
-                        bruce_with(&t.projection, &graph, default_segment_m(), rule)
+                        bruce_with(&t.projection, &graph, oracle::default_segment_m(), rule)
                             .map(|nd| (nd.pull, nd.hold))
                     }
                 };

@@ -250,10 +250,10 @@ pub fn replay(path: &Path) -> Result<ReplayReport, ReplayError> {
 
 /// A world holding a logged cable (jaws at home), for labelling it as the HIL did.
 pub fn world_of_cable(pts: &[Point3<f64>]) -> Result<World, untangle_hil::world::WorldError> {
-    // Generated cables keep the default segment length but may be longer than the default
-    // node count (tight knots that do not fit 15 cm).
+    // Generated cables keep the default segment length but may have more nodes than the
+    // default (tight knots that do not fit 15 cm).
     let mut params = WorldParams::default();
-    let seg = params.cable.length / (params.cable.nodes - 1) as f64;
+    let seg = super::oracle::default_segment_m();
     params.cable.nodes = pts.len();
     params.cable.length = seg * pts.len().saturating_sub(1) as f64;
     World::with_cable(params, pts)
