@@ -8,8 +8,11 @@
 //! over others, so pulling the exiting edge away from the hold draws that free tail back
 //! out from under the vertex and deletes it (pulling the tail itself would draw the
 //! knot's loops in and tighten it). Both
-//! points sit a few segments from the crossing, at the offset with the most image
-//! clearance from other strands, so a jaw can close on one strand.
+//! points sit a few segments from the crossing, where the image clearance from other
+//! strands is large, so a jaw can close on one strand: by default at the
+//! clearance-softmax mean of the tried offsets ([`OffsetRule::DEFAULT`]), which moves
+//! continuously with the cable, where the offset with the most clearance flips between
+//! near ties under sub-pixel changes (`examples/bruce_stability.rs`).
 
 use crate::topology::{CrossingGraph, Projection};
 use nalgebra::Point2;
@@ -64,19 +67,27 @@ pub const MIN_SEPARATION: f64 = 0.012;
 /// How BRUCE places a grasp among [`OFFSETS`] from the crossing.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum OffsetRule {
-    /// The offset with the most image clearance: BRUCE's, the labels' and the oracle's.
-    /// Near ties flip under sub-pixel changes of the cable (`examples/bruce_stability.rs`).
+    /// The offset with the most image clearance (the labels' and the oracle's until
+    /// 2026-12-18, and old flight logs'). Near ties flip under sub-pixel changes of the
+    /// cable: moving its nodes by 0.1 mm moves the pull more than 8 px in 19 % of states.
     MostClearance,
-    /// An experiment for a label that is continuous in the cable: on the side whose
-    /// offsets have the larger softmax sum of clearance / τ (px), the offsets' mean
-    /// weighted by that softmax. Offsets too near the pull do not count (if all are, the
-    /// most clearance).
+    /// A label that is continuous in the cable: on the side whose offsets have the
+    /// larger softmax sum of clearance / τ (px), the offsets' mean weighted by that
+    /// softmax. Offsets too near the pull do not count (if all are, the most clearance).
     SoftMean { tau_px: f64 },
 }
 
-/// BRUCE's next Node Deletion; `segment` is the cable's segment length (m).
+impl OffsetRule {
+    /// The labels' and the oracle's rule: at τ = 3 px the 0.1 mm test above moves pull /
+    /// hold more than 8 px in 0.4 / 4.8 % of states (18.6 / 26.6 % by the most
+    /// clearance), and the oracle loop scores 113 against 110 of 144 (models/README).
+    pub const DEFAULT: OffsetRule = OffsetRule::SoftMean { tau_px: 3.0 };
+}
+
+/// BRUCE's next Node Deletion by [`OffsetRule::DEFAULT`]; `segment` is the cable's
+/// segment length (m).
 pub fn bruce(proj: &Projection, graph: &CrossingGraph, segment: f64) -> Option<NodeDeletion> {
-    bruce_with(proj, graph, segment, OffsetRule::MostClearance)
+    bruce_with(proj, graph, segment, OffsetRule::DEFAULT)
 }
 
 /// [`bruce`], placing its grasps by `rule`.
@@ -255,12 +266,11 @@ mod tests {
         let (proj, seg) = one_crossing(0.0);
         let graph = CrossingGraph::of(&proj);
         let rule = OffsetRule::SoftMean { tau_px: 3.0 };
-        let paper = bruce(&proj, &graph, seg).expect("a Node Deletion");
-        assert_eq!(
-            bruce_with(&proj, &graph, seg, OffsetRule::MostClearance),
-            Some(paper)
-        );
-        let soft = bruce_with(&proj, &graph, seg, rule).expect("a Node Deletion");
+        assert_eq!(OffsetRule::DEFAULT, rule);
+        let paper =
+            bruce_with(&proj, &graph, seg, OffsetRule::MostClearance).expect("a Node Deletion");
+        let soft = bruce(&proj, &graph, seg).expect("a Node Deletion");
+        assert_eq!(bruce_with(&proj, &graph, seg, rule), Some(soft));
         assert_eq!(
             (soft.vertex, soft.under_at, soft.over_at),
             (paper.vertex, paper.under_at, paper.over_at)

@@ -117,10 +117,14 @@ pub struct SimArgs {
     /// `motion::plan::CONTACT_STOP_N`).
     #[arg(long, value_name = "N")]
     contact_stop: Option<f64>,
-    /// An experiment (`--perception oracle`): the oracle places pull and hold at the
-    /// softmax(clearance / TAU) mean of BRUCE's offsets instead of the most clearance.
-    #[arg(long, value_name = "TAU_PX")]
+    /// `--perception oracle`: the oracle places pull and hold at the softmax(clearance /
+    /// TAU) mean of BRUCE's offsets, as the training labels (default 3 px).
+    #[arg(long, value_name = "TAU_PX", conflicts_with = "oracle_argmax_offsets")]
     oracle_soft_offsets: Option<f64>,
+    /// `--perception oracle`: the oracle places pull and hold at the offset with the most
+    /// clearance, as every run before 2026-12-18 (its labels flip between near ties).
+    #[arg(long)]
+    oracle_argmax_offsets: bool,
     /// After contact a descent goes MM further before the jaw closes (default 0).
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
@@ -238,8 +242,19 @@ fn source_spec(args: &SimArgs) -> SourceSpec {
             reach_px: args.grasp_clearance,
             ..ClearanceConfig::default()
         }),
-        oracle_soft_tau_px: args.oracle_soft_offsets,
+        oracle_soft_tau_px: oracle_soft_tau_px(args),
     }
+}
+
+/// The soft-offset τ the oracle's spec records: none when it does not perceive or is
+/// told the argmax (so such a log reads as every log from before the soft rule).
+fn oracle_soft_tau_px(args: &SimArgs) -> Option<f64> {
+    let oracle = matches!(args.perception, PerceptionMode::Oracle);
+    if !oracle || args.oracle_argmax_offsets {
+        return None;
+    }
+    args.oracle_soft_offsets
+        .or(SourceSpec::DEFAULT_ORACLE_SOFT_TAU_PX)
 }
 
 fn name(p: PerceptionMode) -> &'static str {

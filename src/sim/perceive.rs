@@ -51,14 +51,21 @@ pub struct SourceSpec {
     /// it have none).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub clearance: Option<ClearanceConfig>,
-    /// An experiment: the oracle places pull and hold by `OffsetRule::SoftMean` with this
-    /// τ (px) instead of BRUCE's clearance argmax (`None`: BRUCE's; logs from before it
-    /// have none).
+    /// The oracle places pull and hold by `OffsetRule::SoftMean` with this τ (px);
+    /// `None`: by the most clearance (`OffsetRule::MostClearance`), as every log from
+    /// before 2026-12-18 did, so they replay as run. `untangle sim` records τ = 3 unless
+    /// told `--oracle-argmax-offsets`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oracle_soft_tau_px: Option<f64>,
 }
 
 impl SourceSpec {
+    /// `oracle_soft_tau_px` for the oracle's default rule, the labels'.
+    pub const DEFAULT_ORACLE_SOFT_TAU_PX: Option<f64> = match OffsetRule::DEFAULT {
+        OffsetRule::SoftMean { tau_px } => Some(tau_px),
+        OffsetRule::MostClearance => None,
+    };
+
     /// The perception for one trial; the oracle's noise is seeded with `seed`.
     pub fn build(&self, seed: u64) -> Result<Source, SeeError> {
         match self.mode.as_str() {
@@ -93,7 +100,7 @@ pub enum Source {
         /// Standard deviation of the pixel noise added to every oracle keypoint.
         noise_px: f64,
         rng: ChaCha8Rng,
-        /// How pull and hold are placed (BRUCE's rule unless an experiment says).
+        /// How pull and hold are placed among BRUCE's offsets.
         offsets: OffsetRule,
     },
 }
@@ -250,13 +257,13 @@ impl Eyes {
                 let t = truth.ok_or(SeeError::NoTruth)?;
                 let l = &t.labels;
                 let px = |p: [f64; 2]| Px::new(p[0], p[1]);
-                let oracle = match *offsets {
-                    OffsetRule::MostClearance => l.oracle.map(|o| (px(o.pull), px(o.hold))),
-                    rule => {
-                        let graph = CrossingGraph::of(&t.projection);
-                        bruce_with(&t.projection, &graph, oracle::default_segment_m(), rule)
-                            .map(|nd| (nd.pull, nd.hold))
-                    }
+                // The labels are BRUCE's by the default rule.
+                let oracle = if *offsets == OffsetRule::DEFAULT {
+                    l.oracle.map(|o| (px(o.pull), px(o.hold)))
+                } else {
+                    let graph = CrossingGraph::of(&t.projection);
+                    bruce_with(&t.projection, &graph, oracle::default_segment_m(), *offsets)
+                        .map(|nd| (nd.pull, nd.hold))
                 };
                 // No next Node Deletion (no under-crossing from the right end): the
                 // endpoints stand in, as a network must answer something.

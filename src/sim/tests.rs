@@ -42,7 +42,7 @@ fn oracle() -> SourceSpec {
         oracle_noise: 1.5,
         clearance: None,
         models: "models".into(),
-        oracle_soft_tau_px: None,
+        oracle_soft_tau_px: SourceSpec::DEFAULT_ORACLE_SOFT_TAU_PX,
     }
 }
 
@@ -91,13 +91,12 @@ fn the_clearance_check_is_recorded_in_the_perception_spec_and_old_logs_read_as_o
     let old = serde_json::json!({"mode": "learned", "oracle_noise": 0.0, "models": "models"});
     let spec: SourceSpec = serde_json::from_value(old).unwrap();
     assert_eq!(spec.clearance, None);
-    // Nor the soft-offset oracle experiment, which also leaves no field when off.
+    // Nor a soft-offset oracle: logs from before it read as the most-clearance oracle
+    // they ran, and the default oracle records its τ.
     assert_eq!(spec.oracle_soft_tau_px, None);
-    assert!(
-        serde_json::to_value(oracle())
-            .unwrap()
-            .get("oracle_soft_tau_px")
-            .is_none()
+    assert_eq!(
+        serde_json::to_value(oracle()).unwrap()["oracle_soft_tau_px"],
+        serde_json::json!(3.0)
     );
     // Off leaves no field (the log reads as before); on round-trips every setting.
     assert!(
@@ -199,7 +198,8 @@ fn log_states_are_what_the_oracle_saw(log: &std::path::Path, setup: &Setup) {
 }
 
 /// The log's jaw closes: every catch follows a start of its jaw's close (taken before the
-/// frame, so earlier) since its last catch, and names the strands held; a start names none.
+/// frame, so earlier) since its last catch, and names the strands held; a start names none
+/// unless it resumes a paused close of a jaw that caught.
 /// And its contact stops (`/servo/guard`): there are some, and each jaw that stopped closes.
 fn closes_are_recorded_in_pairs(log: &std::path::Path) {
     let msgs = crate::record::read(log).unwrap();
@@ -209,7 +209,7 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         .map(|m| serde_json::from_slice(&m.data).unwrap())
         .collect();
     let mut began = [None, None];
-    let mut caught = 0;
+    let (mut caught, mut caught_by) = (0, [0; 2]);
     for c in &closes {
         let arm = usize::from(c["arm"] == "right");
         let t = c["t"].as_f64().unwrap();
@@ -218,7 +218,8 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         assert_eq!(c["jaws"].as_array().unwrap().len(), 2, "{c}");
         match c["phase"].as_str().unwrap() {
             "began" => {
-                assert!(held.is_empty(), "{c}");
+                // Holding already: a paused close going on, after this jaw's catch.
+                assert!(held.is_empty() || caught_by[arm] > 0, "{c}");
                 began[arm] = Some(t);
             }
             "caught" => {
@@ -229,6 +230,7 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
                 );
                 // The next catch of this jaw needs a close of its own.
                 began[arm] = None;
+                caught_by[arm] += 1;
                 caught += 1;
             }
             other => panic!("phase {other}"),

@@ -15,6 +15,11 @@ fn arguments_no_trial_can_use_are_refused_by_name() {
         (&["--reidemeister-max-px", "inf"][..], "reidemeister-max-px"),
         (&["--grasp-clearance", "NaN"][..], "grasp-clearance"),
         (&["--grasp-clearance", "1000"][..], "grasp-clearance"),
+        (&["--oracle-soft-offsets", "0"][..], "oracle-soft-offsets"),
+        (
+            &["--oracle-soft-offsets", "3", "--oracle-argmax-offsets"][..],
+            "oracle-argmax-offsets",
+        ),
     ] {
         let mut all = vec!["sim", "--trials", "1", "--out", out];
         all.extend_from_slice(args);
