@@ -36,6 +36,8 @@ pub enum SeeError {
     Mode(String),
     #[error("the cable contour is needed ({0}) and none was found")]
     NoContour(&'static str),
+    #[error("oracle_soft_tau_px {0}: the soft offsets' τ must be a positive number of pixels")]
+    SoftTau(f64),
 }
 
 /// Which perception a run uses, as recorded in its flight log (replay rebuilds it).
@@ -73,7 +75,11 @@ impl SourceSpec {
                 noise_px: self.oracle_noise,
                 rng: <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed),
                 offsets: match self.oracle_soft_tau_px {
-                    Some(tau_px) => OffsetRule::SoftMean { tau_px },
+                    Some(tau_px) if tau_px.is_finite() && tau_px > 0.0 => {
+                        OffsetRule::SoftMean { tau_px }
+                    }
+                    // A log's spec is input: a τ the softmax cannot use is an error.
+                    Some(bad) => return Err(SeeError::SoftTau(bad)),
                     None => OffsetRule::MostClearance,
                 },
             }),

@@ -114,6 +114,15 @@ fn the_clearance_check_is_recorded_in_the_perception_spec_and_old_logs_read_as_o
     };
     let back: SourceSpec = serde_json::from_value(serde_json::to_value(&on).unwrap()).unwrap();
     assert_eq!(back, on);
+    // A τ no softmax can use (a hand-edited log) is an error naming the field.
+    for bad in [0.0, -3.0, f64::NAN] {
+        let spec = SourceSpec {
+            oracle_soft_tau_px: Some(bad),
+            ..oracle()
+        };
+        let err = spec.build(1).err().expect("a bad τ is refused").to_string();
+        assert!(err.contains("oracle_soft_tau_px"), "{err}");
+    }
 }
 
 #[test]
