@@ -31,7 +31,12 @@ directories, e.g. /work/s9/NAME-t1 … -t4) and prints, over all of them:
   apart the two jaws were (and the two-strand rate by that), and how far the cable far
   from both jaws (60 mm or more) moved: its drift while settling.
 
+- `plan DATASET DIR...`: for each Node Deletion, whether each jaw held the strand BRUCE
+  planned on the decision's cable (DATASET: `untangle dataset hulk --from-logs DIR...` of
+  the same DIRs) and how the crossing count changed by the next decision.
+
     python3 scripts/loop_failures.py kinds|span|footprint|width|held|closes DIR...
+    python3 scripts/loop_failures.py plan DATASET DIR...
 
 Needs `mcap`, `numpy` and `Pillow` (pip).
 """
@@ -357,9 +362,73 @@ def closes(dirs):
         print(f"jaws {k} apart: {sum(x)} of {len(x)} closes on two strands ({100 * np.mean(x):.1f} %)")
 
 
+def plan(args):
+    """Did each Node Deletion's jaws hold the strands BRUCE planned, and did it delete?
+    args: DATASET DIR..., DATASET being `untangle dataset hulk --from-logs DIR...` of the
+    same DIRs (its state k is the picture decision k was made on). A jaw holds BRUCE's
+    strand when BRUCE's grasp node (the cable node nearest its label, projected) lies in a
+    span the jaw caught, give or take TOL nodes (4.5 mm)."""
+    import numpy as np
+    TOL = 3
+    dataset, dirs = args[0], args[1:]
+    by_episode = collections.defaultdict(dict)
+    with open(f"{dataset}/labels.jsonl") as fh:
+        for line in fh:
+            r = json.loads(line)
+            by_episode[r["episode"]][r["step"] + (1 if r["reidemeister"] else 0)] = r
+    rows, moved = collections.defaultdict(list), collections.defaultdict(list)
+    logs = list(trials(dirs))
+    assert len(logs) == len(by_episode), f"{len(logs)} logs, {len(by_episode)} episodes in {dataset}"
+    for e, (f, t, v) in enumerate(logs):
+        states = by_episode[e]
+        assert states[0]["world_seed"] == t["/sim/trial"][0]["spec"]["seed"], f
+        decisions, cables, closes = t["/perception/decision"], t["/hil/cable"], t["/hil/close"]
+        for k, d in enumerate(decisions):
+            s = states.get(k)
+            if d["state"] != "NodeDeletion" or s is None or s["truth"]["oracle"] is None:
+                continue
+            after = states.get(k + 1)
+            if after is None:
+                continue  # the trial ended on this move with no picture after it
+            px = to_pixels(cables[k]["points"])
+            def node(p):
+                return int(np.argmin(np.linalg.norm(px - np.asarray(p), axis=1)))
+            planned = {"pull": node(s["truth"]["oracle"]["pull"]), "hold": node(s["truth"]["oracle"]["hold"])}
+            end = decisions[k + 1]["t"] if k + 1 < len(decisions) else math.inf
+            held = {}
+            for arm, name in ((0, "left"), (1, "right")):
+                if d["actions"][arm] is None:
+                    continue
+                caught = next((c for c in closes if d["t"] <= c["t"] < end and c["arm"] == name
+                               and c["phase"] == "caught"), None)
+                rl = role(d, arm)
+                if caught is None:
+                    held[rl] = "nothing"
+                else:
+                    ok = any(lo - TOL <= planned[rl] <= hi + TOL for lo, hi in caught["held"])
+                    held[rl] = "BRUCE's" if ok else "another"
+            key = f"pull {held.get('pull', 'no jaw')}, hold {held.get('hold', 'no jaw')}"
+            rows[key].append(len(after["truth"]["crossings"]) - len(s["truth"]["crossings"]))
+            # How far BRUCE's pull node moved by the next picture: a pull that held it
+            # drags it the pull's length (130 px, 49 mm).
+            moved[key].append(1e3 * float(np.linalg.norm(
+                np.asarray(cables[k + 1]["points"][planned["pull"]]) - cables[k]["points"][planned["pull"]])))
+    total = sum(len(x) for x in rows.values())
+    for rl in ("pull", "hold"):
+        n = {what: sum(len(x) for k, x in rows.items() if f"{rl} {what}" in k)
+             for what in ("BRUCE's", "another", "nothing")}
+        print(f"{rl} jaws: " + ", ".join(f"{w} {c} ({100 * c / max(total, 1):.0f} %)" for w, c in n.items()))
+    print(f"{total} Node Deletions with a picture after them; crossings after minus before:")
+    for key in sorted(rows, key=lambda k: -len(rows[k])):
+        x = np.asarray(rows[key])
+        print(f"  {key:34s} {len(x):4d} ({100 * len(x) / total:4.1f} %): fewer {100 * np.mean(x < 0):4.1f} %, "
+              f"same {100 * np.mean(x == 0):4.1f} %, more {100 * np.mean(x > 0):4.1f} %, mean {x.mean():+.2f}; "
+              f"pull node moved {np.median(moved[key]):4.1f} mm")
+
+
 if __name__ == "__main__":
     modes = {"kinds": kinds, "span": span, "footprint": footprint, "width": width, "held": held,
-             "closes": closes}
+             "closes": closes, "plan": plan}
     if len(sys.argv) < 3 or sys.argv[1] not in modes:
         sys.exit(__doc__)
     modes[sys.argv[1]](sys.argv[2:])
