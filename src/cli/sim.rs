@@ -125,8 +125,7 @@ pub struct SimArgs {
     /// clearance, as every run before 2026-12-18 (its labels flip between near ties).
     #[arg(long)]
     oracle_argmax_offsets: bool,
-    /// After contact a descent goes MM further before the jaw closes, never below the
-    /// grasp height (default `motion::plan::CONTACT_OVERSHOOT_M`, 1 mm; 0: off).
+    /// After contact a descent goes MM further before the jaw closes (default 0).
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
     /// A Reidemeister move's pull stops where the force on the tool has changed by N

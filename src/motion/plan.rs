@@ -126,7 +126,7 @@ impl Default for MotionConfig {
             max_jaw_speed: 4.0,
             max_jaw_accel: 20.0,
             contact_stop_n: Some(CONTACT_STOP_N),
-            contact_overshoot_m: CONTACT_OVERSHOOT_M,
+            contact_overshoot_m: 0.0,
             reidemeister_pull_limit_n: None,
             durations: Durations::default(),
         }
@@ -137,12 +137,6 @@ impl Default for MotionConfig {
 /// reads within a frame (the HIL test `a_finger_landing_on_a_strand_feels_it_push_up`), 6× what
 /// the open jaw reads as a straddled strand wedges near the tip.
 pub const CONTACT_STOP_N: f64 = 0.1;
-
-/// How much further a descent goes after contact (m), never below the planned grasp
-/// height: a finger stops on the cable's top, and a jaw closing there misses the strand
-/// (half of all Node Deletion jaws caught nothing with 0). Learned HL, 144 trials: 1 mm
-/// scored 119, 2 mm 115 (a second strand again), 0 mm 112 (docs/closed-loop.md).
-pub const CONTACT_OVERSHOOT_M: f64 = 0.001;
 
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum PlanError {
