@@ -218,7 +218,7 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         .map(|m| serde_json::from_slice(&m.data).unwrap())
         .collect();
     let mut began = [None, None];
-    let (mut caught, mut caught_by) = (0, [0; 2]);
+    let mut caught_by = [0u32; 2];
     for c in &closes {
         let arm = usize::from(c["arm"] == "right");
         let t = c["t"].as_f64().unwrap();
@@ -240,11 +240,11 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
                 // The next catch of this jaw needs a close of its own.
                 began[arm] = None;
                 caught_by[arm] += 1;
-                caught += 1;
             }
             other => panic!("phase {other}"),
         }
     }
+    let caught: u32 = caught_by.iter().sum();
     assert!(caught >= 2, "{caught} catches in {} closes", closes.len());
     // The contact stops: each is followed by its jaw's close (PSM1 is the left arm).
     let stops: Vec<serde_json::Value> = msgs
