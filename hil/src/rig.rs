@@ -72,6 +72,13 @@ pub fn jaw_opening(angle: f64, g: &JawGeometry) -> f64 {
     (2.0 * g.finger_length * (0.5 * angle.max(0.0)).sin()).clamp(0.0, g.max_opening)
 }
 
+/// The jaw angle (rad) of a tip opening (m) within the jaw's range: [`jaw_opening`]'s
+/// inverse.
+pub fn jaw_angle(opening: f64, g: &JawGeometry) -> f64 {
+    let half = (opening.clamp(0.0, g.max_opening) / (2.0 * g.finger_length)).min(1.0);
+    2.0 * half.asin()
+}
+
 /// The world jaw pose of a tool pose: tip position, closing axis (tool x) as a yaw about
 /// z. The fingers are symmetric, so yaw is only defined mod π: the value nearest
 /// `previous_yaw` is taken, so that the world never sees a half-turn jump.
@@ -288,10 +295,13 @@ impl<T: RobotTransport> Rig<T> {
                 .before_frame(&self.world, t, &mut self.events.closes);
             self.world.step(self.frame.as_secs_f64())?;
             self.note_events();
+            let g = self.world.params().jaw;
             for arm in Arm::BOTH {
                 let i = index(arm);
                 let f = self.world.contact_force(arm);
                 self.arms[i].set_contact_force(self.mounts[i].direction_to_base(&f));
+                let caught = self.world.jaw(arm).caught_at();
+                self.arms[i].set_jaw_blocked(caught.map(|o| jaw_angle(o, &g)));
             }
         }
         Ok(())
@@ -460,6 +470,8 @@ mod tests {
         let g = JawGeometry::default();
         assert_eq!(jaw_opening(-0.1, &g), 0.0);
         let half = jaw_opening(0.5, &g);
+        assert!((jaw_angle(half, &g) - 0.5).abs() < 1e-12);
+        assert_eq!(jaw_angle(0.0, &g), 0.0);
         assert!((half - 2.0 * g.finger_length * 0.25f64.sin()).abs() < 1e-12);
         assert_eq!(jaw_opening(3.0, &g), g.max_opening);
     }

@@ -128,6 +128,14 @@ pub struct SimArgs {
     /// After contact a descent goes MM further before the jaw closes (default 0).
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
+    /// A grasp whose jaw closed on nothing (its measured angle, `jaw/measured_js`) opens,
+    /// goes MM lower and closes again, never below the grasp height (`0`: off, the check
+    /// only reports; `/servo/guard` records every check).
+    #[arg(long, value_name = "MM")]
+    regrasp: Option<f64>,
+    /// How many times `--regrasp` tries again at most (default 1).
+    #[arg(long, value_name = "N", requires = "regrasp")]
+    regrasp_tries: Option<u8>,
     /// A Reidemeister move's pull stops where the force on the tool has changed by N
     /// newtons (default: the paper's, all the way).
     #[arg(long, value_name = "N")]
@@ -329,6 +337,17 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
             anyhow::bail!("--contact-overshoot {mm}: must be 0 to 10 mm");
         }
         setup.motion.contact_overshoot_m = mm * 1e-3;
+    }
+    if let Some(mm) = args.regrasp {
+        if !(mm.is_finite() && (0.0..=10.0).contains(&mm)) {
+            anyhow::bail!("--regrasp {mm}: must be 0 (off) to 10 mm");
+        }
+        setup.motion.regrasp_depth_m = mm * 1e-3;
+        setup.motion.regrasp_tries = if mm > 0.0 {
+            args.regrasp_tries.unwrap_or(1)
+        } else {
+            0
+        };
     }
     if let Some(n) = args.reidemeister_pull_limit {
         if !(n.is_finite() && n > 0.0) {

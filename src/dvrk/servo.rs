@@ -13,8 +13,9 @@ use super::codec::{
 use super::pins::{EStop, EStopReading, EnableOutput};
 use super::safety::Flags;
 use super::transport::{ArmPort, Link};
-use crate::motion::guard::{GuardEvent, Guards};
-use crate::motion::trajectory::{Setpoint, Trajectory};
+use crate::motion::follow::{Follow, Sensed};
+use crate::motion::guard::GuardEvent;
+use crate::motion::trajectory::Setpoint;
 use crossbeam_channel::{Receiver, Sender};
 use embedded_hal::digital::{InputPin, OutputPin};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
@@ -45,22 +46,33 @@ struct Arm<L: Link> {
     /// The latest force on the tool (`spatial/measured_cf`, base frame, N) and when it
     /// arrived.
     force: Option<(Vector3<f64>, Duration)>,
+    /// The latest jaw angle (`jaw/measured_js`, rad) and when it arrived.
+    jaw: Option<(f64, Duration)>,
     setpoint: Option<Setpoint>,
-    /// The trajectory, when it began, from where, and its guards' state.
-    trajectory: Option<(Trajectory, Duration, Setpoint, Guards)>,
+    /// The trajectory being followed.
+    trajectory: Option<Follow>,
     flags: Flags,
     flagged_this_trajectory: bool,
 }
 
+/// What one state datagram carries beyond the pose.
+struct Readings<'a> {
+    op: &'a mut Option<OperatingState>,
+    measured: &'a mut Option<Setpoint>,
+    force: &'a mut Option<(Vector3<f64>, Duration)>,
+    jaw: &'a mut Option<(f64, Duration)>,
+    last: &'a mut Option<Duration>,
+}
+
 /// Feedback from one state datagram, merged into what the arm already knows.
-fn merge_feedback(
-    s: &StateDatagram,
-    now: Duration,
-    op: &mut Option<OperatingState>,
-    measured: &mut Option<Setpoint>,
-    force: &mut Option<(Vector3<f64>, Duration)>,
-    last: &mut Option<Duration>,
-) {
+fn merge_feedback(s: &StateDatagram, now: Duration, r: Readings<'_>) {
+    let Readings {
+        op,
+        measured,
+        force,
+        jaw: jaw_reading,
+        last,
+    } = r;
     if let Some(o) = s.operating_state {
         *op = Some(o);
     }
@@ -72,7 +84,11 @@ fn merge_feedback(
         .as_ref()
         .filter(|j| j.valid)
         .and_then(|j| j.position.as_ref())
-        .and_then(|p| p.first().copied());
+        .and_then(|p| p.first().copied())
+        .filter(|j| j.is_finite());
+    if let Some(j) = jaw {
+        *jaw_reading = Some((j, now));
+    }
     if let Some(cp) = s.measured_cp.as_ref().filter(|c| c.valid) {
         let f = &cp.position;
         let m = Matrix3::from_fn(|i, j| f.rotation[i][j]);
@@ -176,6 +192,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
             op: None,
             measured: None,
             force: None,
+            jaw: None,
             last_feedback: None,
             setpoint: None,
             trajectory: None,
@@ -281,10 +298,20 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 op,
                 measured,
                 force,
+                jaw,
                 last_feedback,
                 ..
             } = arm;
-            port.poll(|s| merge_feedback(s, now, op, measured, force, last_feedback));
+            port.poll(|s| {
+                let r = Readings {
+                    op: &mut *op,
+                    measured: &mut *measured,
+                    force: &mut *force,
+                    jaw: &mut *jaw,
+                    last: &mut *last_feedback,
+                };
+                merge_feedback(s, now, r)
+            });
         }
         // 4. Bring-up, deadman and the arms' own faults.
         for i in 0..2 {
@@ -303,8 +330,14 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 self.last_hold = now;
             }
         } else {
+            // Whose grasp check is reading the jaw or retrying: an arm that has closed
+            // waits for the other's.
+            let busy = self
+                .arms
+                .each_ref()
+                .map(|a| a.trajectory.as_ref().is_some_and(Follow::check_busy));
             for i in 0..2 {
-                if let Err(kind) = self.servo_arm(i, now) {
+                if let Err(kind) = self.servo_arm(i, now, busy[1 - i]) {
                     self.raise(kind, now);
                     break;
                 }
@@ -362,7 +395,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
                 let arm = &mut self.arms[id.index()];
                 match (arm.phase, arm.setpoint) {
                     (Phase::Ready, Some(sp)) => {
-                        arm.trajectory = Some((traj, now, sp, Guards::default()));
+                        arm.trajectory = Some(Follow::new(traj, sp, now));
                         arm.flagged_this_trajectory = false;
                     }
                     _ => self.emit(Event::Refused(Refusal::NotReady(id))),
@@ -455,7 +488,7 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
     }
 
     /// Sends arm `i`'s setpoint for this tick (trajectory or hold-in-place).
-    fn servo_arm(&mut self, i: usize, now: Duration) -> Result<(), FaultKind> {
+    fn servo_arm(&mut self, i: usize, now: Duration, others_busy: bool) -> Result<(), FaultKind> {
         let limits = self.config.limits[i];
         let dt = self.dt;
         let deadman = self.config.deadman;
@@ -463,18 +496,18 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
         let (Phase::Ready, Some(prev)) = (arm.phase, arm.setpoint) else {
             return Ok(());
         };
-        let mut guard_event = None;
+        let (mut guard_event, mut grasp) = (None, None);
         let (target, done) = match &mut arm.trajectory {
-            Some((traj, start, from, guards)) => {
-                let (planned, at) = traj.sample_segment(from, (now - *start).as_secs_f64());
+            Some(follow) => {
                 // A reading older than the deadman is no reading: the guards see it stop.
-                let force = arm
-                    .force
-                    .filter(|(_, t)| now.saturating_sub(*t) <= deadman)
-                    .map(|(f, _)| f);
-                let (target, e) = guards.apply(traj, at, &prev, planned, force);
-                guard_event = e;
-                (target, at.is_none())
+                let fresh = |t: &Duration| now.saturating_sub(*t) <= deadman;
+                let sensed = Sensed {
+                    force: arm.force.filter(|(_, t)| fresh(t)).map(|(f, _)| f),
+                    jaw: arm.jaw.filter(|(_, t)| fresh(t)).map(|(j, _)| j),
+                };
+                let step = follow.tick(now, others_busy, &prev, sensed);
+                (guard_event, grasp) = (step.guard, step.grasp);
+                (step.target, step.over)
             }
             None => (prev, false),
         };
@@ -508,6 +541,9 @@ impl<L: Link, E: InputPin, O: OutputPin> Servo<L, E, O> {
             Some(GuardEvent::Blind) => self.emit(Event::GuardBlind(id)),
             Some(GuardEvent::PullStop { change_n }) => self.emit(Event::PullStop(id, change_n)),
             None => {}
+        }
+        if let Some(g) = grasp {
+            self.emit(Event::Grasp(id, g));
         }
         if finished {
             self.emit(Event::TrajectoryDone(id));

@@ -6,6 +6,7 @@ use super::codec::OperatingState;
 use super::safety::{Flags, SafetyFault};
 use super::servo_config::ArmId;
 use super::transport::PortCounters;
+use crate::motion::regrasp::GraspOutcome;
 use crate::motion::trajectory::{Setpoint, Trajectory};
 use crossbeam_channel::{Receiver, Sender};
 use serde::Serialize;
@@ -88,6 +89,8 @@ pub enum Event {
     /// A limited pull stopped short where its force had changed by this much (N;
     /// `motion::guard::PullLimit`).
     PullStop(ArmId, f64),
+    /// What a grasp's check found once its close had settled (`motion::regrasp`).
+    Grasp(ArmId, GraspOutcome),
     Faulted(Fault),
     FaultReset,
     Refused(Refusal),

@@ -8,6 +8,7 @@ use super::transport::{ArmPort, PortOptions, UdpLink};
 use crate::alloc_count;
 use crate::clock::{Clock, MonotonicClock, VirtualClock};
 use crate::motion::guard::ContactGuard;
+use crate::motion::regrasp::{GraspCheck, GraspOutcome};
 use crate::motion::trajectory::{Segment, Setpoint, Trajectory, Trapezoid};
 use nalgebra::Vector3;
 use std::net::SocketAddr;
@@ -309,6 +310,94 @@ fn a_guarded_descent_stops_where_the_arm_feels_contact() {
     assert!(lowest > 0.008 && lowest < 0.0095, "stopped {lowest} m down");
     assert!((stops[0] - (start_z - lowest)).abs() < 1e-9, "{stops:?}");
     assert!(!events.iter().any(|e| matches!(e, Event::Faulted(_))));
+}
+
+/// A guarded grasp at the HIL arm: contact 8 mm down, a close, a lift. The arm's jaw
+/// stalls on a strand (`set_jaw_blocked`, as the cable world tells it) only when it closes
+/// more than `catch_below` m down. Returns the servo's grasp events and how deep it went.
+fn checked_grasp(catch_below: f64, retries: u8) -> (Vec<GraspOutcome>, f64, Vec<Event>) {
+    let mut rig = Rig::new();
+    rig.bring_up();
+    let start = rig.servo.setpoint(ArmId::Psm1).unwrap();
+    let mut traj = Trajectory::default();
+    let (mut down, mut closed, mut up) = (start, start, start);
+    down.translation.z -= 0.02;
+    down.jaw = 0.5;
+    closed.translation.z -= 0.02;
+    closed.jaw = -0.1;
+    up.jaw = -0.1;
+    for (target, seconds) in [(down, 1.2), (closed, 0.4), (up, 1.0)] {
+        traj.segments
+            .push(Segment {
+                target,
+                profile: Trapezoid::fit(2.0 / seconds, 20.0, seconds),
+            })
+            .unwrap();
+    }
+    traj.guard = Some(ContactGuard {
+        segment: 0,
+        up: Vector3::z(),
+        stop_force_n: 0.1,
+        overshoot_m: 0.0,
+    });
+    traj.grasp_check = Some(GraspCheck {
+        segment: 1,
+        empty_below_rad: 0.2,
+        settle_s: 0.1,
+        depth_m: 0.0015,
+        retries,
+        jaw_open: 0.5,
+        jaw_closed: -0.1,
+        jaw_profile: Trapezoid::fit(4.0 / 0.6, 20.0 / 0.6, 0.0),
+        lower_profile: Trapezoid::fit(0.1 / 0.0015, 0.5 / 0.0015, 0.0),
+    });
+    rig.handle
+        .requests
+        .send(Request::Follow(ArmId::Psm1, traj))
+        .unwrap();
+    let (mut events, mut deepest) = (Vec::new(), 0.0f64);
+    for _ in 0..6000 {
+        let psm = rig.arms[0].psm();
+        let depth = start.translation.z - psm.tool_pose().translation.z;
+        deepest = deepest.max(depth);
+        let jaw = psm.jaw();
+        let touching = depth > 0.008;
+        rig.arms[0].set_contact_force(Vector3::new(0.0, 0.0, if touching { 0.6 } else { 0.0 }));
+        let caught = rig.arms[0].psm().jaw_stop().is_some() || (jaw < 0.45 && depth > catch_below);
+        rig.arms[0].set_jaw_blocked((caught && jaw < 0.46).then_some(0.45));
+        rig.step();
+        events.extend(rig.events());
+        if events.contains(&Event::TrajectoryDone(ArmId::Psm1)) {
+            let grasps = events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Grasp(ArmId::Psm1, g) => Some(*g),
+                    _ => None,
+                })
+                .collect();
+            return (grasps, deepest, events);
+        }
+    }
+    panic!("the grasp never finished: {events:?}");
+}
+
+/// The servo reads the HIL jaw's stall over the wire (`jaw/measured_js`): a jaw that
+/// closed on nothing is tried again 1.5 mm lower and holds there; one that caught holds
+/// at once; without retries the empty close is reported and the lift goes on.
+#[test]
+fn an_empty_close_at_the_hil_arm_is_read_and_tried_again_lower() {
+    let (grasps, deepest, events) = checked_grasp(0.0088, 1);
+    assert!(
+        matches!(grasps[..], [GraspOutcome::Retry { jaw_rad }, GraspOutcome::Held { jaw_rad: held }] if jaw_rad < 0.0 && held > 0.4),
+        "{grasps:?}"
+    );
+    assert!(deepest > 0.0095 && deepest < 0.0105, "{deepest}");
+    assert!(!events.iter().any(|e| matches!(e, Event::Faulted(_))), "{events:?}");
+    let (grasps, deepest, _) = checked_grasp(0.007, 1);
+    assert!(matches!(grasps[..], [GraspOutcome::Held { .. }]), "{grasps:?}");
+    assert!(deepest < 0.0095, "{deepest}");
+    let (grasps, _, _) = checked_grasp(0.0088, 0);
+    assert!(matches!(grasps[..], [GraspOutcome::Empty { .. }]), "{grasps:?}");
 }
 
 /// A scripted arm on a raw pipe: sends exactly the state we choose, records commands.

@@ -166,6 +166,18 @@ pub struct GuardState {
 }
 
 impl GuardState {
+    /// The height the setpoint stays above (along the table's normal), once contact was felt.
+    pub fn floor(&self) -> Option<f64> {
+        self.floor
+    }
+
+    /// Lowers the floor to `to` (a grasp retry's descent, [`super::regrasp`]); never raises it.
+    pub fn lower_floor(&mut self, to: f64) {
+        if let Some(f) = &mut self.floor {
+            *f = f.min(to);
+        }
+    }
+
     /// The target of this tick, raised to the floor where needed. `segment` is the
     /// trajectory's segment at this tick (`None` once it is over), `prev` the last
     /// setpoint sent and `force` the latest measured force (base frame, N).

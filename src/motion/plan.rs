@@ -11,6 +11,7 @@
 
 use super::calib::ArmCalibration;
 use super::guard::{ContactGuard, PullLimit};
+use super::regrasp::GraspCheck;
 use super::trajectory::{MAX_SEGMENTS, Segment, Setpoint, Trajectory, Trapezoid, WorkspaceBox};
 use nalgebra::{Matrix3, Rotation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -103,6 +104,15 @@ pub struct MotionConfig {
     pub contact_stop_n: Option<f64>,
     /// How much further a descent goes after it felt contact (m).
     pub contact_overshoot_m: f64,
+    /// A grasp's jaw measured below this angle once its close has settled holds nothing
+    /// (rad; [`super::regrasp`]): the tips are then 2.4 mm apart, less than half the cable.
+    pub jaw_empty_below: f64,
+    /// How long after a grasp's close its jaw is read (s).
+    pub grasp_settle_s: f64,
+    /// An empty close opens, goes this much lower (m; never below `grasp_height_m`) and
+    /// closes again, at most `regrasp_tries` times (0: the check only reports).
+    pub regrasp_depth_m: f64,
+    pub regrasp_tries: u8,
     /// A Reidemeister move's pull stops where the force on the tool has changed by this
     /// much (N; [`super::guard::PullLimit`]); `None`: the paper's, all the way.
     pub reidemeister_pull_limit_n: Option<f64>,
@@ -127,11 +137,20 @@ impl Default for MotionConfig {
             max_jaw_accel: 20.0,
             contact_stop_n: Some(CONTACT_STOP_N),
             contact_overshoot_m: 0.0,
+            jaw_empty_below: JAW_EMPTY_BELOW,
+            grasp_settle_s: 0.1,
+            regrasp_depth_m: 0.0,
+            regrasp_tries: 0,
             reidemeister_pull_limit_n: None,
             durations: Durations::default(),
         }
     }
 }
+
+/// A jaw measured below this angle after its close holds nothing (rad): with the
+/// 12 mm fingers the tips are 2.4 mm apart. The HIL's jaw on the 5 mm cable stalls at
+/// 0.37 rad or more (`hil::robot::psm`), and closes to its command, −0.1 rad, on nothing.
+pub const JAW_EMPTY_BELOW: f64 = 0.2;
 
 /// The contact force that stops a grasp's descent (N): what a finger landing on a strand
 /// reads within a frame (the HIL test `a_finger_landing_on_a_strand_feels_it_push_up`), 6× what
@@ -254,6 +273,8 @@ pub fn plan_action_for(
 
 /// The segment of the waypoints that descends onto the grasp (pre-grasp → grasp).
 const DESCENT: usize = 1;
+/// The segment that closes the jaw on the grasp.
+const CLOSE: usize = 2;
 /// The segment that carries the grasp by (Δx, Δy) (lift → move).
 const MOVE: usize = 4;
 
@@ -276,7 +297,8 @@ fn positive_force(what: &'static str, value: f64) -> Result<(), PlanError> {
     }
 }
 
-/// Adds the contact guard of `cfg` to the descent of action `a`'s trajectory.
+/// Adds the contact guard of `cfg` to the descent of action `a`'s trajectory, and the
+/// grasp check to its close when it grasps.
 fn guarded(
     mut p: Planned,
     a: &ActionTuple,
@@ -293,7 +315,35 @@ fn guarded(
             overshoot_m: cfg.contact_overshoot_m,
         });
     }
+    if a.grasp {
+        p.trajectory.grasp_check = Some(grasp_check(cfg));
+    }
     Ok(p)
+}
+
+/// The grasp check of `cfg` ([`super::regrasp`]), its retry timed within the limits.
+fn grasp_check(cfg: &MotionConfig) -> GraspCheck {
+    let swing = (cfg.jaw_open - cfg.jaw_closed).abs().max(1e-9);
+    let depth = cfg.regrasp_depth_m;
+    let lower_profile = if depth > 0.0 {
+        Trapezoid::fit(cfg.max_speed / depth, cfg.max_accel / depth, 0.0)
+    } else {
+        Trapezoid {
+            duration: 0.0,
+            ramp: 0.0,
+        }
+    };
+    GraspCheck {
+        segment: CLOSE,
+        empty_below_rad: cfg.jaw_empty_below,
+        settle_s: cfg.grasp_settle_s,
+        depth_m: depth,
+        retries: cfg.regrasp_tries,
+        jaw_open: cfg.jaw_open,
+        jaw_closed: cfg.jaw_closed,
+        jaw_profile: Trapezoid::fit(cfg.max_jaw_speed / swing, cfg.max_jaw_accel / swing, 0.0),
+        lower_profile,
+    }
 }
 
 /// Plans both arms of a bilateral action (Eq. 2) on one clock: each phase (approach,

@@ -3,6 +3,7 @@
 //! servo tick can interpolate with it.
 
 use super::guard::{ContactGuard, PullLimit};
+use super::regrasp::GraspCheck;
 use nalgebra::{UnitQuaternion, Vector3};
 
 /// Most segments in one arm's trajectory (an action uses about a dozen).
@@ -143,11 +144,22 @@ pub struct Trajectory {
     pub segments: heapless::Vec<Segment, MAX_SEGMENTS>,
     pub guard: Option<ContactGuard>,
     pub pull_limit: Option<PullLimit>,
+    pub grasp_check: Option<GraspCheck>,
 }
 
 impl Trajectory {
     pub fn duration(&self) -> f64 {
         self.segments.iter().map(|s| s.profile.duration).sum()
+    }
+
+    /// When segment `k` ends (s after the start), summed as [`Trajectory::sample_segment`]
+    /// does, so sampling there gives the next segment at its start.
+    pub fn segment_end(&self, k: usize) -> f64 {
+        let mut t0 = 0.0;
+        for seg in self.segments.iter().take(k + 1) {
+            t0 += seg.profile.duration;
+        }
+        t0
     }
 
     /// The setpoint at `t` seconds after the start, and whether the trajectory is over.

@@ -209,7 +209,8 @@ fn log_states_are_what_the_oracle_saw(log: &std::path::Path, setup: &Setup) {
 /// The log's jaw closes: every catch follows a start of its jaw's close (taken before the
 /// frame, so earlier) since its last catch, and names the strands held; a start names none
 /// unless it resumes a paused close of a jaw that caught.
-/// And its contact stops (`/servo/guard`): there are some, and each jaw that stopped closes.
+/// And its contact stops (`/servo/guard`): there are some, and each jaw that stopped closes;
+/// and its grasp checks, each of which read the jaw as holding exactly when it had caught.
 fn closes_are_recorded_in_pairs(log: &std::path::Path) {
     let msgs = crate::record::read(log).unwrap();
     let closes: Vec<serde_json::Value> = msgs
@@ -257,11 +258,29 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         "no contact stop in {} guard records",
         stops.len()
     );
+    let mut checks = 0;
     for g in &stops {
-        assert_eq!(g["event"], "contact_stop", "{g}");
         assert!(g["value"].as_f64().is_some_and(f64::is_finite), "{g}");
         let arm = if g["arm"] == "PSM1" { "left" } else { "right" };
         let t = g["t"].as_f64().unwrap();
+        if g["event"] != "contact_stop" {
+            // The host's reading of the jaw agrees with what the world's jaw holds: the
+            // jaw's last close record before the check is a catch exactly when it held.
+            let last = closes
+                .iter()
+                .filter(|c| c["arm"] == arm && c["t"].as_f64().unwrap() < t)
+                .last()
+                .unwrap_or_else(|| panic!("a grasp check with no close before it: {g}"));
+            match g["event"].as_str().unwrap() {
+                "grasp_held" => assert_eq!(last["phase"], "caught", "{g} after {last}"),
+                "grasp_empty" | "grasp_retry" => {
+                    assert_eq!(last["phase"], "began", "{g} after {last}")
+                }
+                other => panic!("guard event {other}: {g}"),
+            }
+            checks += 1;
+            continue;
+        }
         let closes_after = closes.iter().any(|c| {
             c["arm"] == arm
                 && c["phase"] == "began"
@@ -269,6 +288,7 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         });
         assert!(closes_after, "a contact stop with no close after it: {g}");
     }
+    assert!(checks >= 2, "{checks} grasp checks in {} guard records", stops.len());
 }
 
 /// Copies the flight log `from` to `to` without the servo's topics, passing each JSON

@@ -18,6 +18,7 @@ use untangle_hil::world::{Arm as WorldArm, World};
 use super::lockstep::LockstepError;
 use crate::dvrk::servo::{ArmId, Event, Fault, Request, Servo, ServoConfig, ServoHandle};
 use crate::dvrk::transport::{ArmPort, Link, PortOptions};
+use crate::motion::regrasp::GraspOutcome;
 use crate::motion::trajectory::{Setpoint, Trajectory};
 use crate::operator::{StopCause, StopFlag};
 
@@ -139,10 +140,11 @@ pub struct GuardRecord {
     /// Transport time when the host saw the event (s).
     pub t: f64,
     pub arm: &'static str,
-    /// `contact_stop`, `blind` or `pull_stop`.
+    /// `contact_stop`, `blind` or `pull_stop`; the grasp check's `grasp_held`,
+    /// `grasp_retry`, `grasp_empty` or `grasp_unread` (`motion::regrasp`).
     pub event: &'static str,
     /// The floor's height along the table normal (m, base frame) of a contact stop; the
-    /// force change of a pull stop (N).
+    /// force change of a pull stop (N); the measured jaw angle of a grasp check (rad).
     pub value: Option<f64>,
 }
 
@@ -153,6 +155,12 @@ impl GuardRecord {
             Event::ContactStop(id, floor_m) => (id, "contact_stop", Some(floor_m)),
             Event::GuardBlind(id) => (id, "blind", None),
             Event::PullStop(id, change_n) => (id, "pull_stop", Some(change_n)),
+            Event::Grasp(id, g) => match g {
+                GraspOutcome::Held { jaw_rad } => (id, "grasp_held", Some(jaw_rad)),
+                GraspOutcome::Retry { jaw_rad } => (id, "grasp_retry", Some(jaw_rad)),
+                GraspOutcome::Empty { jaw_rad } => (id, "grasp_empty", Some(jaw_rad)),
+                GraspOutcome::Unread => (id, "grasp_unread", None),
+            },
             _ => return None,
         };
         Some(Self {

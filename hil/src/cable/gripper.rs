@@ -181,6 +181,11 @@ impl Jaw {
         self.captured_at.is_some()
     }
 
+    /// The tip opening (m) at which the held strands were caught, while they are held.
+    pub fn caught_at(&self) -> Option<f64> {
+        self.captured_at
+    }
+
     /// The jaw frame at pose `p`: closing axis a, cross axis b.
     fn axes(p: &JawPose) -> (Vector3<f64>, Vector3<f64>) {
         let (s, c) = p.yaw.sin_cos();

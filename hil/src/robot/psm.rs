@@ -131,6 +131,8 @@ pub struct SimPsm {
     q_ref: [f64; JOINTS],
     jaw: f64,
     jaw_ref: f64,
+    /// The angle below which the jaw cannot close: it holds something there.
+    jaw_stop: Option<f64>,
     last_servo: Duration,
     now: Duration,
     last_warning: Option<&'static str>,
@@ -151,6 +153,7 @@ impl SimPsm {
             q_ref: q,
             jaw: 0.0,
             jaw_ref: 0.0,
+            jaw_stop: None,
             last_servo: Duration::ZERO,
             now: Duration::ZERO,
             last_warning: None,
@@ -188,6 +191,25 @@ impl SimPsm {
     }
     pub fn jaw_setpoint(&self) -> f64 {
         self.jaw_ref
+    }
+    /// The angle the jaw has stalled at on what it holds, if it holds anything.
+    pub fn jaw_stop(&self) -> Option<f64> {
+        self.jaw_stop
+    }
+
+    /// What lies between the fingers (the cable world's seam): `Some(angle)` once the jaw
+    /// holds something it caught at `angle`, `None` when it holds nothing. A holding jaw
+    /// stalls there, as a real jaw on a cable does, and its measured angle
+    /// (`jaw/measured_js`) stays open however far it is told to close; that is how the
+    /// host tells an empty close from a grasp. It stalls where it is when told, if it
+    /// has already closed past `angle` (the world sees the jaw once a frame), so the
+    /// measured angle never jumps.
+    pub fn set_jaw_blocked(&mut self, caught_at: Option<f64>) {
+        self.jaw_stop = match (self.jaw_stop, caught_at) {
+            (_, None) => None,
+            (Some(stop), Some(_)) => Some(stop),
+            (None, Some(angle)) => Some(angle.min(self.jaw)),
+        };
     }
     pub fn now(&self) -> Duration {
         self.now
@@ -335,6 +357,9 @@ impl SimPsm {
                 self.q[i] += (self.q_ref[i] - self.q[i]) * alpha;
             }
             self.jaw += (self.jaw_ref - self.jaw) * alpha;
+            if let Some(stop) = self.jaw_stop {
+                self.jaw = self.jaw.max(stop);
+            }
         }
         if self.mode == Mode::Servo
             && self.now.saturating_sub(self.last_servo) > self.params.watchdog
@@ -344,8 +369,11 @@ impl SimPsm {
         }
         if self.state == OpState::Enabled {
             let err: Vector3<f64> = self.setpoint_pose().translation - self.tool_pose().translation;
-            if err.norm() > self.params.tracking_limit_m
-                || (self.jaw_ref - self.jaw).abs() > self.params.tracking_limit_jaw
+            // A jaw told to close on what it holds grips it (the dVRK closes below the
+            // measured angle with a bounded effort): not a tracking error.
+            let gripping = self.jaw_stop.is_some() && self.jaw_ref < self.jaw;
+            let jaw_err = if gripping { 0.0 } else { (self.jaw_ref - self.jaw).abs() };
+            if err.norm() > self.params.tracking_limit_m || jaw_err > self.params.tracking_limit_jaw
             {
                 self.go_fault(FaultReason::TrackingError);
             }
@@ -446,6 +474,46 @@ mod tests {
         let t0 = arm.now();
         arm.command(ArmCommand::ServoCp(pose), t0);
         arm.advance_to(t0 + ms(2));
+        assert_eq!(arm.fault(), Some(FaultReason::TrackingError));
+    }
+
+    /// A jaw told it holds something stalls there however far it is told to close, grips
+    /// without a tracking fault, and opens freely; an empty one closes all the way.
+    #[test]
+    fn a_jaw_stalls_on_what_it_holds_and_an_empty_one_closes() {
+        let mut arm = homed_arm();
+        let t0 = arm.now();
+        // Ramps the jaw command towards `jaw` at 4 rad/s (the host's limit), 1 ms a step.
+        let servo_jaw = |arm: &mut SimPsm, jaw: f64, from: u64, to: u64| {
+            for k in from..to {
+                let step = (jaw - arm.jaw_setpoint()).clamp(-0.004, 0.004);
+                arm.command(ArmCommand::JawServoJp(arm.jaw_setpoint() + step), t0 + ms(k));
+                arm.advance_to(t0 + ms(k + 1));
+            }
+        };
+        servo_jaw(&mut arm, 0.8, 0, 300);
+        assert!((arm.jaw() - 0.8).abs() < 1e-3, "{}", arm.jaw());
+        // Closing: the world reports the catch at 0.5 rad once the jaw is already past it.
+        servo_jaw(&mut arm, -0.1, 300, 390);
+        let when_told = arm.jaw();
+        assert!(when_told < 0.5 && when_told > 0.4, "{when_told}");
+        arm.set_jaw_blocked(Some(0.5));
+        // A later report of the same catch does not move the stop.
+        arm.set_jaw_blocked(Some(0.6));
+        servo_jaw(&mut arm, -0.1, 390, 700);
+        assert_eq!(arm.operating_state().state, OpState::Enabled);
+        assert_eq!(arm.jaw_setpoint(), -0.1);
+        assert_eq!(arm.jaw_stop(), Some(when_told));
+        assert!((arm.jaw() - when_told).abs() < 1e-12, "{}", arm.jaw());
+        // Opening is free; once released it closes all the way.
+        servo_jaw(&mut arm, 1.0, 700, 1100);
+        assert!((arm.jaw() - 1.0).abs() < 1e-3);
+        arm.set_jaw_blocked(None);
+        servo_jaw(&mut arm, -0.1, 1100, 1500);
+        assert!((arm.jaw() + 0.1).abs() < 1e-3, "{}", arm.jaw());
+        // Without a catch, a jaw held far from its command is still a tracking fault.
+        arm.command(ArmCommand::JawServoJp(1.3), arm.now());
+        arm.advance_to(arm.now() + ms(2));
         assert_eq!(arm.fault(), Some(FaultReason::TrackingError));
     }
 

@@ -96,6 +96,11 @@ impl<T: RobotTransport> ArmServer<T> {
         self.contact_force = force;
     }
 
+    /// What the cable world's jaw holds ([`SimPsm::set_jaw_blocked`]).
+    pub fn set_jaw_blocked(&mut self, caught_at: Option<f64>) {
+        self.psm.set_jaw_blocked(caught_at);
+    }
+
     pub fn transport(&self) -> &T {
         &self.transport
     }
