@@ -392,12 +392,21 @@ fn an_empty_close_at_the_hil_arm_is_read_and_tried_again_lower() {
         "{grasps:?}"
     );
     assert!(deepest > 0.0095 && deepest < 0.0105, "{deepest}");
-    assert!(!events.iter().any(|e| matches!(e, Event::Faulted(_))), "{events:?}");
+    assert!(
+        !events.iter().any(|e| matches!(e, Event::Faulted(_))),
+        "{events:?}"
+    );
     let (grasps, deepest, _) = checked_grasp(0.007, 1);
-    assert!(matches!(grasps[..], [GraspOutcome::Held { .. }]), "{grasps:?}");
+    assert!(
+        matches!(grasps[..], [GraspOutcome::Held { .. }]),
+        "{grasps:?}"
+    );
     assert!(deepest < 0.0095, "{deepest}");
     let (grasps, _, _) = checked_grasp(0.0088, 0);
-    assert!(matches!(grasps[..], [GraspOutcome::Empty { .. }]), "{grasps:?}");
+    assert!(
+        matches!(grasps[..], [GraspOutcome::Empty { .. }]),
+        "{grasps:?}"
+    );
 }
 
 /// A scripted arm on a raw pipe: sends exactly the state we choose, records commands.

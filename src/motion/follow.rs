@@ -68,7 +68,13 @@ impl Follow {
     /// The setpoint of the tick at `now`: the trajectory's, after the grasp check, the
     /// contact stop and the pull limit. `prev` is the last setpoint sent; `others_busy`
     /// says whether another arm's grasp check is busy.
-    pub fn tick(&mut self, now: Duration, others_busy: bool, prev: &Setpoint, sensed: Sensed) -> Step {
+    pub fn tick(
+        &mut self,
+        now: Duration,
+        others_busy: bool,
+        prev: &Setpoint,
+        sensed: Sensed,
+    ) -> Step {
         let dt = now.saturating_sub(self.last);
         self.last = now;
         let traj = &self.trajectory;
@@ -185,7 +191,11 @@ mod tests {
             if self.sp.jaw > 0.45 {
                 self.caught = false;
             }
-            let jaw = if self.caught { self.sp.jaw.max(0.4) } else { self.sp.jaw };
+            let jaw = if self.caught {
+                self.sp.jaw.max(0.4)
+            } else {
+                self.sp.jaw
+            };
             let push = if z < 0.006 { 0.5 } else { 0.0 };
             Sensed {
                 force: Some(Vector3::new(0.3, 0.0, push)),
@@ -194,12 +204,17 @@ mod tests {
         }
     }
 
-    /// Runs `follows` in lockstep until all are over; returns each one's setpoints, the
-    /// events and the tick each reached its end.
-    fn run(
-        mut follows: Vec<Follow>,
-        arms: &mut [Arm],
-    ) -> (Vec<Vec<Setpoint>>, Vec<(usize, GraspOutcome, usize)>, Vec<GuardEvent>, Vec<usize>) {
+    /// Each arm's setpoints, the grasp outcomes (arm, outcome, tick), the guard events and
+    /// the tick each trajectory reached its end.
+    type Run = (
+        Vec<Vec<Setpoint>>,
+        Vec<(usize, GraspOutcome, usize)>,
+        Vec<GuardEvent>,
+        Vec<usize>,
+    );
+
+    /// Runs `follows` in lockstep until all are over.
+    fn run(mut follows: Vec<Follow>, arms: &mut [Arm]) -> Run {
         let n = follows.len();
         let (mut sent, mut grasps, mut guards) = (vec![Vec::new(); n], Vec::new(), Vec::new());
         let mut ended = vec![usize::MAX; n];
@@ -237,7 +252,9 @@ mod tests {
     }
 
     fn lowest(sent: &[Setpoint]) -> f64 {
-        sent.iter().map(|s| s.translation.z).fold(f64::INFINITY, f64::min)
+        sent.iter()
+            .map(|s| s.translation.z)
+            .fold(f64::INFINITY, f64::min)
     }
 
     fn no_jumps(sent: &[Setpoint]) {
@@ -257,7 +274,8 @@ mod tests {
         let duration = plain.duration();
         let mut arms = [arm(0.004)];
         let from = at(0.02, 0.5);
-        let (sent, grasps, guards, ended) = run(vec![Follow::new(plain, from, Duration::ZERO)], &mut arms);
+        let (sent, grasps, guards, ended) =
+            run(vec![Follow::new(plain, from, Duration::ZERO)], &mut arms);
         let Some(GuardEvent::Contact { floor_m }) = guards.first().copied() else {
             panic!("{guards:?}")
         };
@@ -270,7 +288,8 @@ mod tests {
         assert!((0.1..0.103).contains(&late), "{late}");
 
         let mut arms = [arm(0.0046)];
-        let (sent, grasps, _, ended) = run(vec![Follow::new(grasp(1), from, Duration::ZERO)], &mut arms);
+        let (sent, grasps, _, ended) =
+            run(vec![Follow::new(grasp(1), from, Duration::ZERO)], &mut arms);
         let outcomes: Vec<_> = grasps.iter().map(|g| g.1).collect();
         assert!(
             matches!(outcomes[..], [GraspOutcome::Retry { .. }, GraspOutcome::Held { jaw_rad }] if jaw_rad == 0.4),
@@ -293,11 +312,18 @@ mod tests {
     fn retries_stop_at_the_grasp_height_and_need_a_reading() {
         let from = at(0.02, 0.5);
         let mut arms = [arm(0.0)];
-        let (sent, grasps, _, _) = run(vec![Follow::new(grasp(5), from, Duration::ZERO)], &mut arms);
-        let retries = grasps.iter().filter(|g| matches!(g.1, GraspOutcome::Retry { .. })).count();
+        let (sent, grasps, _, _) =
+            run(vec![Follow::new(grasp(5), from, Duration::ZERO)], &mut arms);
+        let retries = grasps
+            .iter()
+            .filter(|g| matches!(g.1, GraspOutcome::Retry { .. }))
+            .count();
         // 6 → 4.5 → 3 → 2 mm, then nothing lower is left.
         assert_eq!(retries, 3, "{grasps:?}");
-        assert!(matches!(grasps.last().unwrap().1, GraspOutcome::Empty { .. }));
+        assert!(matches!(
+            grasps.last().unwrap().1,
+            GraspOutcome::Empty { .. }
+        ));
         assert!((lowest(&sent[0]) - 0.002).abs() < 1e-12);
         no_jumps(&sent[0]);
 
@@ -330,8 +356,11 @@ mod tests {
             Follow::new(grasp(1), from, Duration::ZERO),
         ];
         let (sent, grasps, _, ended) = run(follows, &mut arms);
-        let [(0, GraspOutcome::Held { .. }, held), (1, GraspOutcome::Retry { .. }, retry), (1, GraspOutcome::Held { .. }, decided)] =
-            grasps[..]
+        let [
+            (0, GraspOutcome::Held { .. }, held),
+            (1, GraspOutcome::Retry { .. }, retry),
+            (1, GraspOutcome::Held { .. }, decided),
+        ] = grasps[..]
         else {
             panic!("{grasps:?}")
         };

@@ -85,7 +85,10 @@ impl CheckState {
     pub fn is_busy(&self) -> bool {
         matches!(
             self.step,
-            Step::Settling { .. } | Step::Opening { .. } | Step::Lowering { .. } | Step::Closing { .. }
+            Step::Settling { .. }
+                | Step::Opening { .. }
+                | Step::Lowering { .. }
+                | Step::Closing { .. }
         )
     }
 
@@ -189,7 +192,10 @@ impl CheckState {
         let lower = contact.floor().is_some_and(|f| f > planned_m + 1e-6);
         if self.retries_done < check.retries && check.depth_m > 0.0 && lower {
             self.retries_done += 1;
-            (Step::Opening { since: now }, GraspOutcome::Retry { jaw_rad })
+            (
+                Step::Opening { since: now },
+                GraspOutcome::Retry { jaw_rad },
+            )
         } else {
             (Step::Checked, GraspOutcome::Empty { jaw_rad })
         }

@@ -268,8 +268,8 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
             // jaw's last close record before the check is a catch exactly when it held.
             let last = closes
                 .iter()
-                .filter(|c| c["arm"] == arm && c["t"].as_f64().unwrap() < t)
-                .last()
+                .rev()
+                .find(|c| c["arm"] == arm && c["t"].as_f64().unwrap() < t)
                 .unwrap_or_else(|| panic!("a grasp check with no close before it: {g}"));
             match g["event"].as_str().unwrap() {
                 "grasp_held" => assert_eq!(last["phase"], "caught", "{g} after {last}"),
@@ -288,7 +288,11 @@ fn closes_are_recorded_in_pairs(log: &std::path::Path) {
         });
         assert!(closes_after, "a contact stop with no close after it: {g}");
     }
-    assert!(checks >= 2, "{checks} grasp checks in {} guard records", stops.len());
+    assert!(
+        checks >= 2,
+        "{checks} grasp checks in {} guard records",
+        stops.len()
+    );
 }
 
 /// Copies the flight log `from` to `to` without the servo's topics, passing each JSON

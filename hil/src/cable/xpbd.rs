@@ -111,11 +111,18 @@ impl Cable {
                 self.x[i] -= dl * (2.0 * wb);
                 self.x[i + 1] += dl * wc;
             }
-            // Strand–strand contact last: where a finger squeezes two strands together
-            // the finger may graze a strand, but strands never pass through each other
-            // (that would change the knot; a grazed finger does not).
-            self.solve_obstacles(colliders);
+            // Strand–strand contact after the fingers: where a finger squeezes two
+            // strands together the finger may graze a strand, but strands never pass
+            // through each other (that would change the knot; a grazed finger does not).
+            // The table last: a strand resting on another pushes it sideways as well as
+            // down, and a node on the table left with that sideways shift after the last
+            // iteration kept it as velocity that the next substep's table friction took
+            // away, while its partner's push off the table stayed. That one-sided
+            // momentum slid whole knots across the table by 2–60 mm in 4 s with nothing
+            // touching them (`examples/drift_probe.rs`).
+            self.solve_fingers(colliders);
             self.solve_self_contacts(2.0 * self.contact_radius);
+            self.solve_table_and_walls();
         }
         self.lambda_s = lam_s;
         self.lambda_b = lam_b;
@@ -196,11 +203,9 @@ impl Cable {
         }
     }
 
-    /// Table (z ≥ r, friction), box walls and kinematic finger colliders, per node.
-    fn solve_obstacles(&mut self, colliders: &[Collider]) {
+    /// The kinematic finger colliders (friction), per node.
+    fn solve_fingers(&mut self, colliders: &[Collider]) {
         let r = self.params.radius;
-        let mu = self.params.mu_table;
-        let (hx, hy) = (self.walls.half_x - r, self.walls.half_y - r);
         for i in 0..self.x.len() {
             if self.w(i) == 0.0 {
                 continue;
@@ -228,6 +233,18 @@ impl Cable {
                         *total += push * m;
                     }
                 }
+            }
+        }
+    }
+
+    /// The table (z ≥ r, friction) and the box walls, per node.
+    fn solve_table_and_walls(&mut self) {
+        let r = self.params.radius;
+        let mu = self.params.mu_table;
+        let (hx, hy) = (self.walls.half_x - r, self.walls.half_y - r);
+        for i in 0..self.x.len() {
+            if self.w(i) == 0.0 {
+                continue;
             }
             let x = &mut self.x[i];
             if x.z < r {

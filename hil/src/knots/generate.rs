@@ -494,6 +494,29 @@ mod tests {
         assert_eq!(a.state_bits(), b.state_bits());
     }
 
+    /// A generated knot left alone stays where it lies: before the table was solved last
+    /// in each iteration these scenes (`untangle sim` trial seeds) slid 10–34 mm in 3 s.
+    #[test]
+    fn a_knot_left_alone_stays_where_it_lies() {
+        for (tier, k) in [(1u8, 3u64), (2, 0), (3, 0)] {
+            let mut w = World::generate(tier, None, u64::from(tier) * 10_007 + k * 101).unwrap();
+            let centroid = |w: &World| {
+                let p = w.cable_points();
+                p.iter()
+                    .fold(nalgebra::Vector3::zeros(), |a, q| a + q.coords)
+                    / p.len() as f64
+            };
+            let before = centroid(&w);
+            w.step(3.0).unwrap();
+            let moved = (centroid(&w) - before).xy().norm();
+            assert!(
+                moved < 0.0015,
+                "tier {tier} trial {k}: slid {:.2} mm",
+                moved * 1e3
+            );
+        }
+    }
+
     #[test]
     fn generation_is_seeded_and_refuses_classes_outside_the_tier() {
         let a = World::generate(1, None, 5).unwrap();

@@ -372,7 +372,11 @@ impl SimPsm {
             // A jaw told to close on what it holds grips it (the dVRK closes below the
             // measured angle with a bounded effort): not a tracking error.
             let gripping = self.jaw_stop.is_some() && self.jaw_ref < self.jaw;
-            let jaw_err = if gripping { 0.0 } else { (self.jaw_ref - self.jaw).abs() };
+            let jaw_err = if gripping {
+                0.0
+            } else {
+                (self.jaw_ref - self.jaw).abs()
+            };
             if err.norm() > self.params.tracking_limit_m || jaw_err > self.params.tracking_limit_jaw
             {
                 self.go_fault(FaultReason::TrackingError);
@@ -487,7 +491,10 @@ mod tests {
         let servo_jaw = |arm: &mut SimPsm, jaw: f64, from: u64, to: u64| {
             for k in from..to {
                 let step = (jaw - arm.jaw_setpoint()).clamp(-0.004, 0.004);
-                arm.command(ArmCommand::JawServoJp(arm.jaw_setpoint() + step), t0 + ms(k));
+                arm.command(
+                    ArmCommand::JawServoJp(arm.jaw_setpoint() + step),
+                    t0 + ms(k),
+                );
                 arm.advance_to(t0 + ms(k + 1));
             }
         };
