@@ -16,6 +16,13 @@ fn arguments_no_trial_can_use_are_refused_by_name() {
         (&["--grasp-clearance", "NaN"][..], "grasp-clearance"),
         (&["--grasp-clearance", "1000"][..], "grasp-clearance"),
         (&["--oracle-soft-offsets", "0"][..], "oracle-soft-offsets"),
+        (&["--regrasp=-1"][..], "regrasp"),
+        (&["--regrasp", "NaN"][..], "regrasp"),
+        (&["--regrasp-tries", "2"][..], "regrasp"),
+        (
+            &["--regrasp", "1.5", "--regrasp-tries", "300"][..],
+            "regrasp-tries",
+        ),
         (
             &["--oracle-soft-offsets", "3", "--oracle-argmax-offsets"][..],
             "oracle-argmax-offsets",
