@@ -5,7 +5,8 @@
 //! remote centre of motion); a [`Mount`] places that frame in the world of
 //! [`crate::camera`]. Every world frame (1/60 s) the rig reads each arm's tool pose and jaw
 //! angle and commands the matching jaw of the [`World`], so whatever the host sends over
-//! the wire is what moves the cable. The host never sees the mounts: it calibrates pixels
+//! the wire is what moves the cable; back, each arm feels the force on its fingers and its
+//! jaw stalls where the world's jaw caught a strand. The host never sees the mounts: it calibrates pixels
 //! to base frames from correspondences ([`calibration_points`]), as on a real rig.
 
 use crate::cable::gripper::{JawGeometry, JawPose};

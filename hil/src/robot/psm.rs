@@ -1,6 +1,7 @@
 //! One simulated PSM: the dVRK operating states, homing, command acceptance, a 1.5 kHz
-//! internal tick with a first-order tracking lag, joint limits, the servo watchdog and
-//! the tracking-error fault. Pure: time is an argument, no I/O (the wire is `server`).
+//! internal tick with a first-order tracking lag, joint limits, the servo watchdog, the
+//! tracking-error fault, and a jaw that stalls on what the cable world says it holds.
+//! Pure: time is an argument, no I/O (the wire is `server`).
 
 use super::kinematics::{self, JAW_MAX, JAW_MIN, JOINTS, Pose};
 use nalgebra::Vector3;
