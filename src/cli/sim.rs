@@ -129,12 +129,12 @@ pub struct SimArgs {
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
     /// A grasp whose jaw closed on nothing (its measured angle, `jaw/measured_js`) opens,
-    /// goes MM lower and closes again, never below the grasp height (`0`: off, the check
-    /// only reports; `/servo/guard` records every check).
+    /// goes MM lower and closes again, never below the grasp height (default 1.5; `0`:
+    /// off, the check only reports; `/servo/guard` records every check).
     #[arg(long, value_name = "MM")]
     regrasp: Option<f64>,
-    /// How many times `--regrasp` tries again at most (default 1).
-    #[arg(long, value_name = "N", requires = "regrasp")]
+    /// How many times an empty close tries again at most (default 2; `0`: off).
+    #[arg(long, value_name = "N")]
     regrasp_tries: Option<u8>,
     /// A Reidemeister move's pull stops where the force on the tool has changed by N
     /// newtons (default: the paper's, all the way).
@@ -343,11 +343,9 @@ pub fn run(args: SimArgs) -> Result<ExitCode> {
             anyhow::bail!("--regrasp {mm}: must be 0 (off) to 10 mm");
         }
         setup.motion.regrasp_depth_m = mm * 1e-3;
-        setup.motion.regrasp_tries = if mm > 0.0 {
-            args.regrasp_tries.unwrap_or(1)
-        } else {
-            0
-        };
+    }
+    if let Some(n) = args.regrasp_tries {
+        setup.motion.regrasp_tries = n;
     }
     if let Some(n) = args.reidemeister_pull_limit {
         if !(n.is_finite() && n > 0.0) {

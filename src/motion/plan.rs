@@ -110,7 +110,7 @@ pub struct MotionConfig {
     /// How long after a grasp's close its jaw is read (s).
     pub grasp_settle_s: f64,
     /// An empty close opens, goes this much lower (m; never below `grasp_height_m`) and
-    /// closes again, at most `regrasp_tries` times (0: the check only reports).
+    /// closes again, at most `regrasp_tries` times (either 0: the check only reports).
     pub regrasp_depth_m: f64,
     pub regrasp_tries: u8,
     /// A Reidemeister move's pull stops where the force on the tool has changed by this
@@ -139,8 +139,8 @@ impl Default for MotionConfig {
             contact_overshoot_m: 0.0,
             jaw_empty_below: JAW_EMPTY_BELOW,
             grasp_settle_s: 0.1,
-            regrasp_depth_m: 0.0,
-            regrasp_tries: 0,
+            regrasp_depth_m: REGRASP_DEPTH_M,
+            regrasp_tries: REGRASP_TRIES,
             reidemeister_pull_limit_n: None,
             durations: Durations::default(),
         }
@@ -151,6 +151,14 @@ impl Default for MotionConfig {
 /// 12 mm fingers the tips are 2.4 mm apart. The HIL's jaw on the 5 mm cable stalls at
 /// 0.37 rad or more (`hil::robot::psm`), and closes to its command, −0.1 rad, on nothing.
 pub const JAW_EMPTY_BELOW: f64 = 0.2;
+
+/// An empty close tries again this much lower (m), at most [`REGRASP_TRIES`] times: the HIL
+/// jaw catches a strand whose centre is at most 1.25 mm below its tips, and 61 of 210 empty
+/// closes (learned HL, base seed 0) stopped 1.3–2.9 mm too high (docs/closed-loop.md,
+/// session 17). Against no retry: learned HL 132 against 123 of 144 trials, oracle HL 130
+/// against 130.
+pub const REGRASP_DEPTH_M: f64 = 0.0015;
+pub const REGRASP_TRIES: u8 = 2;
 
 /// The contact force that stops a grasp's descent (N): what a finger landing on a strand
 /// reads within a frame (the HIL test `a_finger_landing_on_a_strand_feels_it_push_up`), 6× what

@@ -18,7 +18,6 @@ fn arguments_no_trial_can_use_are_refused_by_name() {
         (&["--oracle-soft-offsets", "0"][..], "oracle-soft-offsets"),
         (&["--regrasp=-1"][..], "regrasp"),
         (&["--regrasp", "NaN"][..], "regrasp"),
-        (&["--regrasp-tries", "2"][..], "regrasp"),
         (
             &["--regrasp", "1.5", "--regrasp-tries", "300"][..],
             "regrasp-tries",
