@@ -8,7 +8,7 @@ use super::transport::{ArmPort, PortOptions, UdpLink};
 use crate::alloc_count;
 use crate::clock::{Clock, MonotonicClock, VirtualClock};
 use crate::motion::guard::ContactGuard;
-use crate::motion::regrasp::{GraspCheck, GraspOutcome};
+use crate::motion::regrasp::{GraspOutcome, test_check};
 use crate::motion::trajectory::{Segment, Setpoint, Trajectory, Trapezoid};
 use nalgebra::Vector3;
 use std::net::SocketAddr;
@@ -241,17 +241,11 @@ fn the_servo_tick_allocates_nothing() {
     assert_eq!(allocs, 0, "{allocs} allocations in {ticks} ticks");
 }
 
-/// A descent in segment 1 of a trajectory guarded along the base's z; the HIL arm reports
-/// a contact force once its tip is more than `touch_below` under the start (None: never).
-/// Returns the servo's events, the start's height and how far below it the setpoint went.
-fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
-    let mut rig = Rig::new();
-    rig.bring_up();
-    let start = rig.servo.setpoint(ArmId::Psm1).unwrap();
+/// Segments to each (target, seconds), the descent in `segment` guarded along the base's z
+/// at 0.1 N.
+fn guarded(steps: &[(Setpoint, f64)], segment: usize) -> Trajectory {
     let mut traj = Trajectory::default();
-    let mut down = start;
-    down.translation.z -= 0.02;
-    for (target, seconds) in [(start, 0.2), (down, 1.0), (down, 0.2), (start, 1.0)] {
+    for &(target, seconds) in steps {
         traj.segments
             .push(Segment {
                 target,
@@ -260,11 +254,24 @@ fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
             .unwrap();
     }
     traj.guard = Some(ContactGuard {
-        segment: 1,
+        segment,
         up: Vector3::z(),
         stop_force_n: 0.1,
         overshoot_m: 0.0,
     });
+    traj
+}
+
+/// A descent in segment 1 of a trajectory guarded along the base's z; the HIL arm reports
+/// a contact force once its tip is more than `touch_below` under the start (None: never).
+/// Returns the servo's events, the start's height and how far below it the setpoint went.
+fn guarded_descent(touch_below: Option<f64>) -> (Vec<Event>, f64, f64) {
+    let mut rig = Rig::new();
+    rig.bring_up();
+    let start = rig.servo.setpoint(ArmId::Psm1).unwrap();
+    let mut down = start;
+    down.translation.z -= 0.02;
+    let traj = guarded(&[(start, 0.2), (down, 1.0), (down, 0.2), (start, 1.0)], 1);
     rig.handle
         .requests
         .send(Request::Follow(ArmId::Psm1, traj))
@@ -319,38 +326,14 @@ fn checked_grasp(catch_below: f64, retries: u8) -> (Vec<GraspOutcome>, f64, Vec<
     let mut rig = Rig::new();
     rig.bring_up();
     let start = rig.servo.setpoint(ArmId::Psm1).unwrap();
-    let mut traj = Trajectory::default();
     let (mut down, mut closed, mut up) = (start, start, start);
     down.translation.z -= 0.02;
     down.jaw = 0.5;
     closed.translation.z -= 0.02;
     closed.jaw = -0.1;
     up.jaw = -0.1;
-    for (target, seconds) in [(down, 1.2), (closed, 0.4), (up, 1.0)] {
-        traj.segments
-            .push(Segment {
-                target,
-                profile: Trapezoid::fit(2.0 / seconds, 20.0, seconds),
-            })
-            .unwrap();
-    }
-    traj.guard = Some(ContactGuard {
-        segment: 0,
-        up: Vector3::z(),
-        stop_force_n: 0.1,
-        overshoot_m: 0.0,
-    });
-    traj.grasp_check = Some(GraspCheck {
-        segment: 1,
-        empty_below_rad: 0.2,
-        settle_s: 0.1,
-        depth_m: 0.0015,
-        retries,
-        jaw_open: 0.5,
-        jaw_closed: -0.1,
-        jaw_profile: Trapezoid::fit(4.0 / 0.6, 20.0 / 0.6, 0.0),
-        lower_profile: Trapezoid::fit(0.1 / 0.0015, 0.5 / 0.0015, 0.0),
-    });
+    let mut traj = guarded(&[(down, 1.2), (closed, 0.4), (up, 1.0)], 0);
+    traj.grasp_check = Some(test_check(1, retries));
     rig.handle
         .requests
         .send(Request::Follow(ArmId::Psm1, traj))

@@ -126,7 +126,7 @@ impl Follow {
 mod tests {
     use super::*;
     use crate::motion::guard::ContactGuard;
-    use crate::motion::regrasp::GraspCheck;
+    use crate::motion::regrasp::test_check;
     use crate::motion::trajectory::{Segment, Trapezoid};
     use nalgebra::UnitQuaternion;
 
@@ -159,17 +159,7 @@ mod tests {
             stop_force_n: 0.1,
             overshoot_m: 0.0,
         });
-        t.grasp_check = Some(GraspCheck {
-            segment: 2,
-            empty_below_rad: 0.2,
-            settle_s: 0.1,
-            depth_m: 0.0015,
-            retries,
-            jaw_open: 0.5,
-            jaw_closed: -0.1,
-            jaw_profile: Trapezoid::fit(4.0 / 0.6, 20.0 / 0.6, 0.0),
-            lower_profile: Trapezoid::fit(0.1 / 0.0015, 0.5 / 0.0015, 0.0),
-        });
+        t.grasp_check = Some(test_check(2, retries));
         t
     }
 

@@ -201,3 +201,20 @@ impl CheckState {
         }
     }
 }
+
+/// A check as the tests use it: the HIL's jaw angles, 1.5 mm retries, at the 4 rad/s jaw
+/// and 0.1 m/s limits.
+#[cfg(test)]
+pub(crate) fn test_check(segment: usize, retries: u8) -> GraspCheck {
+    GraspCheck {
+        segment,
+        empty_below_rad: 0.2,
+        settle_s: 0.1,
+        depth_m: 0.0015,
+        retries,
+        jaw_open: 0.5,
+        jaw_closed: -0.1,
+        jaw_profile: Trapezoid::fit(4.0 / 0.6, 20.0 / 0.6, 0.0),
+        lower_profile: Trapezoid::fit(0.1 / 0.0015, 0.5 / 0.0015, 0.0),
+    }
+}
