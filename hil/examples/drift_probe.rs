@@ -22,7 +22,6 @@ fn main() {
             / p.len() as f64
     };
     let (c0, e0) = (centroid(&w), w.cable_points()[0]);
-    let frame = w.params().frame_dt;
     let mut t = 0.0;
     while t < seconds {
         w.step(0.5).unwrap();
@@ -37,5 +36,4 @@ fn main() {
             (w.cable_points()[0] - e0).norm() * 1e3
         );
     }
-    let _ = frame;
 }

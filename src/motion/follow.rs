@@ -88,8 +88,12 @@ impl Follow {
         {
             let end = traj.segment_end(c.segment);
             if self.elapsed.as_secs_f64() >= end {
-                self.pinned = Some(end);
-                self.elapsed = Duration::from_secs_f64(end);
+                // A trajectory from a request may carry any durations: a close's end that
+                // is no time leaves the clock where it is.
+                if let Ok(at) = Duration::try_from_secs_f64(end) {
+                    self.pinned = Some(end);
+                    self.elapsed = at;
+                }
             }
         }
         let t = self.pinned.unwrap_or(self.elapsed.as_secs_f64());
@@ -297,7 +301,7 @@ mod tests {
     }
 
     /// A retry never goes below the planned grasp height, however many are allowed;
-    /// without a jaw reading nothing is retried.
+    /// without a jaw reading, or below a blind stop, nothing is retried.
     #[test]
     fn retries_stop_at_the_grasp_height_and_need_a_reading() {
         let from = at(0.02, 0.5);
@@ -333,6 +337,30 @@ mod tests {
             }
         }
         assert_eq!(outcomes, vec![GraspOutcome::Unread]);
+
+        // Force readings that stop mid-descent stop it there, blind: nothing says what lies
+        // lower, so an empty close there is not tried again.
+        let mut f = Follow::new(grasp(2), from, Duration::ZERO);
+        let (mut outcomes, mut guards) = (Vec::new(), Vec::new());
+        let mut prev = from;
+        for k in 1..5000 {
+            let sensed = Sensed {
+                force: (prev.translation.z > 0.01).then(Vector3::zeros),
+                jaw: Some(prev.jaw),
+            };
+            let step = f.tick(DT * k, false, &prev, sensed);
+            prev = step.target;
+            outcomes.extend(step.grasp);
+            guards.extend(step.guard);
+            if step.over {
+                break;
+            }
+        }
+        assert_eq!(guards, vec![GuardEvent::Blind]);
+        assert!(
+            matches!(outcomes[..], [GraspOutcome::Empty { .. }]),
+            "{outcomes:?}"
+        );
     }
 
     /// Two arms closing together: the one that holds waits at its close while the other

@@ -11,9 +11,9 @@
 //! began: the change, not the reading, so a sensor's bias or the tool's weight does not
 //! count. When the change exceeds the threshold, the height of the last setpoint sent
 //! (along the table's normal) becomes a floor, and no later setpoint of the trajectory
-//! goes below it
-//! until the trajectory has risen above it by itself (the lift), so the guard never
-//! makes the setpoint jump.
+//! goes below it until the trajectory has risen above it by itself (the lift), so the
+//! guard never makes the setpoint jump. Only a grasp retry lowers the floor, gradually
+//! ([`GuardState::lower_floor`], [`super::regrasp`]).
 //!
 //! The same reading can limit a pull ([`PullLimit`], the Reidemeister move's): when the
 //! force has changed by the limit since the pulling segment began, the arm stops where
@@ -158,8 +158,10 @@ impl Guards {
 pub struct GuardState {
     /// The force when the guarded segment began.
     tare: Option<Vector3<f64>>,
-    /// The height the setpoint stays above, once contact was felt.
+    /// The height the setpoint stays above, once contact was felt (or the readings stopped).
     floor: Option<f64>,
+    /// The floor is where contact was felt, not where the readings stopped.
+    felt: bool,
     /// The guard is over: the trajectory rose above its floor, or left the guarded
     /// segment without contact.
     done: bool,
@@ -169,6 +171,12 @@ impl GuardState {
     /// The height the setpoint stays above (along the table's normal), once contact was felt.
     pub fn floor(&self) -> Option<f64> {
         self.floor
+    }
+
+    /// The floor is where contact was felt (a blind stop's floor is where the readings
+    /// stopped, with nothing known below it).
+    pub fn felt_contact(&self) -> bool {
+        self.felt
     }
 
     /// Lowers the floor to `to` (a grasp retry's descent, [`super::regrasp`]); never raises it.
@@ -211,6 +219,7 @@ impl GuardState {
                 (Some(t), Some(f)) if (f - t).norm() > guard.stop_force_n => {
                     let floor_m = guard.up.dot(&prev.translation) - guard.overshoot_m;
                     self.floor = Some(floor_m);
+                    self.felt = true;
                     event = Some(GuardEvent::Contact { floor_m });
                 }
                 (Some(_), None) => {

@@ -107,7 +107,8 @@ pub struct MotionConfig {
     /// A grasp's jaw measured below this angle once its close has settled holds nothing
     /// (rad; [`super::regrasp`]): the tips are then 2.4 mm apart, less than half the cable.
     pub jaw_empty_below: f64,
-    /// How long after a grasp's close its jaw is read (s).
+    /// How long after a grasp's close its jaw is read (s): longer than the 30 ms deadman,
+    /// so the reading is one taken after the close.
     pub grasp_settle_s: f64,
     /// An empty close opens, goes this much lower (m; never below `grasp_height_m`) and
     /// closes again, at most `regrasp_tries` times (either 0: the check only reports).

@@ -188,8 +188,9 @@ impl CheckState {
         if jaw_rad >= check.empty_below_rad {
             return (Step::Checked, GraspOutcome::Held { jaw_rad });
         }
-        // A retry needs a floor above the planned height to go below.
-        let lower = contact.floor().is_some_and(|f| f > planned_m + 1e-6);
+        // A retry needs a felt contact above the planned height to go below: below a
+        // blind stop nothing says what lies there.
+        let lower = contact.felt_contact() && contact.floor().is_some_and(|f| f > planned_m + 1e-6);
         if self.retries_done < check.retries && check.depth_m > 0.0 && lower {
             self.retries_done += 1;
             (

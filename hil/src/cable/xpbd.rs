@@ -112,9 +112,10 @@ impl Cable {
                 self.x[i + 1] += dl * wc;
             }
             // Strand–strand contact after the fingers: where a finger squeezes two
-            // strands together the finger may graze a strand, but strands never pass
-            // through each other (that would change the knot; a grazed finger does not).
-            // The table last: a strand resting on another pushes it sideways as well as
+            // strands together the finger may graze a strand rather than push one strand
+            // into the other (that would change the knot; a grazed finger does not).
+            // The table and walls last (they only lift a node or hold it back along its
+            // own path, except where a wall clamps a node into a neighbour): a strand resting on another pushes it sideways as well as
             // down, and a node on the table left with that sideways shift after the last
             // iteration kept it as velocity that the next substep's table friction took
             // away, while its partner's push off the table stayed. That one-sided

@@ -371,13 +371,10 @@ impl SimPsm {
         if self.state == OpState::Enabled {
             let err: Vector3<f64> = self.setpoint_pose().translation - self.tool_pose().translation;
             // A jaw told to close on what it holds grips it (the dVRK closes below the
-            // measured angle with a bounded effort): not a tracking error.
-            let gripping = self.jaw_stop.is_some() && self.jaw_ref < self.jaw;
-            let jaw_err = if gripping {
-                0.0
-            } else {
-                (self.jaw_ref - self.jaw).abs()
-            };
+            // measured angle with a bounded effort): not a tracking error. Its error is
+            // against the stop, so a jaw lagging far above it still faults.
+            let jaw_ref = self.jaw_stop.map_or(self.jaw_ref, |s| self.jaw_ref.max(s));
+            let jaw_err = (jaw_ref - self.jaw).abs();
             if err.norm() > self.params.tracking_limit_m || jaw_err > self.params.tracking_limit_jaw
             {
                 self.go_fault(FaultReason::TrackingError);
