@@ -42,6 +42,9 @@ pub struct Follow {
     last: Duration,
     /// Sampled exactly at the close's end while the check holds the clock there.
     pinned: Option<f64>,
+    /// A checked grasp's close, worked out once: when it ends (trajectory time, s) and the
+    /// grasp's planned height along the table's normal (m).
+    close: Option<(f64, f64)>,
     guards: Guards,
     check: CheckState,
 }
@@ -49,7 +52,16 @@ pub struct Follow {
 impl Follow {
     /// `trajectory` from `from`, beginning at `now`.
     pub fn new(trajectory: Trajectory, from: Setpoint, now: Duration) -> Self {
+        let close = trajectory.grasp_check.map(|c| {
+            let up = trajectory.guard.map_or(Vector3::z(), |g| g.up);
+            let planned_m = trajectory
+                .segments
+                .get(c.segment)
+                .map_or(f64::NEG_INFINITY, |s| up.dot(&s.target.translation));
+            (trajectory.segment_end(c.segment), planned_m)
+        });
         Self {
+            close,
             trajectory,
             from,
             elapsed: Duration::ZERO,
@@ -78,33 +90,25 @@ impl Follow {
         let dt = now.saturating_sub(self.last);
         self.last = now;
         let traj = &self.trajectory;
-        let held = traj.grasp_check.is_some() && self.check.holds_clock(others_busy);
+        let held = self.close.is_some() && self.check.holds_clock(others_busy);
         if !held {
             self.elapsed += dt;
             self.pinned = None;
         }
-        if let Some(c) = &traj.grasp_check
+        // A trajectory from a request may carry any durations: a close's end that is no
+        // time leaves the clock where it is.
+        if let Some((end, _)) = self.close
             && self.check.is_waiting()
+            && self.elapsed.as_secs_f64() >= end
+            && let Ok(at) = Duration::try_from_secs_f64(end)
         {
-            let end = traj.segment_end(c.segment);
-            if self.elapsed.as_secs_f64() >= end {
-                // A trajectory from a request may carry any durations: a close's end that
-                // is no time leaves the clock where it is.
-                if let Ok(at) = Duration::try_from_secs_f64(end) {
-                    self.pinned = Some(end);
-                    self.elapsed = at;
-                }
-            }
+            self.pinned = Some(end);
+            self.elapsed = at;
         }
         let t = self.pinned.unwrap_or(self.elapsed.as_secs_f64());
         let (mut planned, at) = traj.sample_segment(&self.from, t);
         let mut grasp = None;
-        if let Some(c) = &traj.grasp_check {
-            let up = traj.guard.map_or(Vector3::z(), |g| g.up);
-            let planned_m = traj
-                .segments
-                .get(c.segment)
-                .map_or(f64::NEG_INFINITY, |s| up.dot(&s.target.translation));
+        if let (Some(c), Some((_, planned_m))) = (&traj.grasp_check, self.close) {
             let segment = at.map(|a| a.0);
             (planned, grasp) = self.check.apply(
                 c,

@@ -98,7 +98,8 @@ impl CheckState {
     }
 
     /// Whether the trajectory's clock stays where it is this tick: while this check is
-    /// busy, and once it has decided while `others_busy` (another arm's check is).
+    /// busy, and once it has decided while `others_busy` (another arm's check is). A
+    /// decided check that finds no other busy lets the clock go from then on.
     pub fn holds_clock(&mut self, others_busy: bool) -> bool {
         if self.step == Step::Checked && !others_busy {
             self.step = Step::Over;

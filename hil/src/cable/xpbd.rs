@@ -115,12 +115,12 @@ impl Cable {
             // strands together the finger may graze a strand rather than push one strand
             // into the other (that would change the knot; a grazed finger does not).
             // The table and walls last (they only lift a node or hold it back along its
-            // own path, except where a wall clamps a node into a neighbour): a strand resting on another pushes it sideways as well as
-            // down, and a node on the table left with that sideways shift after the last
-            // iteration kept it as velocity that the next substep's table friction took
-            // away, while its partner's push off the table stayed. That one-sided
-            // momentum slid whole knots across the table by 2–60 mm in 4 s with nothing
-            // touching them (`examples/drift_probe.rs`).
+            // own path, except where a wall clamps a node into a neighbour). A strand
+            // resting on another pushes it sideways as well as down; solved before the
+            // strands, a node on the table kept that sideways shift as velocity, which the
+            // next substep's table friction took away while its partner's push, off the
+            // table, stayed. That one-sided momentum slid whole knots across the table by
+            // 2–60 mm in 4 s with nothing touching them (`examples/drift_probe.rs`).
             self.solve_fingers(colliders);
             self.solve_self_contacts(2.0 * self.contact_radius);
             self.solve_table_and_walls();
