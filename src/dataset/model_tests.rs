@@ -131,16 +131,14 @@ fn heldout_states(want: usize) -> Vec<State> {
 ///
 /// HULK's endpoint errors are bimodal (right, ~1–3 px, or on the wrong end/strand), so the
 /// test checks the rate within 8 px, robust on a few scenes, rather than the median. The
-/// card's figures (seed 900, the 2026-12-17 fine-tune of the 2×2-pooled U-net, joint
-/// endpoint and pull/hold decodes with the 28 px spacing, perception/hulk/) are 93 %
-/// within 8 px, pull 17.5 px, hold 35.9 px; here (16 states of seed 977) it measured
-/// 100 %, 0.6 px, 9.7 px, 35.3 px, and with the 40 px spacing (2026-12-18, better in the
-/// loop) 100 %, 0.6 px, 13.1 px, 33.0 px. Its base (2026-12-15) measured 100 %, 0.7 px, 9.9 px,
-/// 24.0 px, the model before that 82 %, 1.2 px, 23.0 px, 39.9 px, and the per-map endpoint
-/// decode 47 %, below 67 %.
-const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.93;
-const HULK_PULL_MEDIAN_PX: f64 = 17.5;
-const HULK_HOLD_MEDIAN_PX: f64 = 35.9;
+/// card's figures (seed 900 regenerated in the fixed HIL world, the HULK of 2026-12-18
+/// trained on fixed-world scenes, models/README.md) are 94 % within 8 px, pull 16.2 px,
+/// hold 25.8 px; here (16 states of seed 977) it measured 100 %, 0.7 px, 20.9 px,
+/// 14.0 px. The HULK before it (trained on scenes of the world whose knots slid) measured
+/// 100 %, 0.7 px, 35.7 px, 35.8 px here, and 96 %, 25.3 px, 32.1 px on that seed-900 set.
+const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.94;
+const HULK_PULL_MEDIAN_PX: f64 = 16.2;
+const HULK_HOLD_MEDIAN_PX: f64 = 25.8;
 const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 /// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
