@@ -58,7 +58,7 @@ pub struct NodeDeletion {
 
 /// Offsets from the crossing tried for the grasp points (m along the cable): about one
 /// to four cable widths, so a jaw closes on the one strand.
-const OFFSETS: [f64; 7] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
+pub const OFFSETS: [f64; 7] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
 
 /// Least distance between p_pull and p_hold on the table (m): two open jaws (7 mm tips
 /// and 1.5 mm fingers each) must fit side by side, or the arms collide (failure A).
