@@ -23,7 +23,43 @@ fn clearances(proj: &Projection, from: f64, at: f64, segment: f64, skip: f64) ->
     (clearance_px(proj, at, skip), best)
 }
 
+/// One crowded grasp: where BRUCE put it (mm from the crossing) and each offset's clearance
+/// by this probe's skip and by BRUCE's own (one width), in px.
+fn print_offsets(
+    proj: &Projection,
+    (tier, seed, k): (u8, u64, usize),
+    from: f64,
+    at: f64,
+    segment: f64,
+    skip: f64,
+) {
+    let last = (proj.px.len() - 1) as f64;
+    let side = if at >= from { 1.0 } else { -1.0 };
+    let own = 2.0 * proj.radius_px / proj.px_per_m / segment;
+    let row: Vec<String> = OFFSETS
+        .iter()
+        .map(|o| {
+            let cand = (from + side * o / segment).clamp(0.0, last);
+            format!(
+                "{:.0}mm {:.1}/{:.1}",
+                o * 1e3,
+                clearance_px(proj, cand, skip),
+                clearance_px(proj, cand, own)
+            )
+        })
+        .collect();
+    println!(
+        "  tier {tier} seed {seed} {}: at {:.1} mm, clearance {:.1} px; offsets (probe/BRUCE px): {}",
+        ["pull", "hold"][k],
+        (at - from).abs() * segment * 1e3,
+        clearance_px(proj, at, skip),
+        row.join(", ")
+    );
+}
+
 fn main() {
+    // BRUCE_CLEARANCE_VERBOSE=1: one line per crowded grasp with its offsets' clearances.
+    let verbose = std::env::var_os("BRUCE_CLEARANCE_VERBOSE").is_some();
     let seeds: u64 = std::env::args()
         .nth(1)
         .and_then(|s| s.parse().ok())
@@ -53,6 +89,9 @@ fn main() {
             for (k, (from, at)) in grasps.into_iter().enumerate() {
                 let (c, best) = clearances(&proj, from, at, segment, skip);
                 if c < crowded {
+                    if verbose {
+                        print_offsets(&proj, (tier, seed, k), from, at, segment, skip);
+                    }
                     counts[2 * k] += 1;
                     if best >= crowded {
                         counts[2 * k + 1] += 1;
