@@ -12,13 +12,20 @@ use untangle_hil::oracle::{OFFSETS, bruce, clearance_px};
 use untangle_hil::topology::{CrossingGraph, Projection};
 use untangle_hil::world::World;
 
-/// A grasp's clearance and the best of the offsets on its side of the crossing (px).
-fn clearances(proj: &Projection, from: f64, at: f64, segment: f64, skip: f64) -> (f64, f64) {
+/// The offsets BRUCE tries on the grasp's side of the crossing at `from`: (offset m,
+/// cable position in node units).
+fn tried(proj: &Projection, from: f64, at: f64, segment: f64) -> impl Iterator<Item = (f64, f64)> {
     let last = (proj.px.len() - 1) as f64;
     let side = if at >= from { 1.0 } else { -1.0 };
-    let best = OFFSETS
-        .iter()
-        .map(|o| clearance_px(proj, (from + side * o / segment).clamp(0.0, last), skip))
+    OFFSETS
+        .into_iter()
+        .map(move |o| (o, (from + side * o / segment).clamp(0.0, last)))
+}
+
+/// A grasp's clearance and the best of the offsets on its side of the crossing (px).
+fn clearances(proj: &Projection, from: f64, at: f64, segment: f64, skip: f64) -> (f64, f64) {
+    let best = tried(proj, from, at, segment)
+        .map(|(_, cand)| clearance_px(proj, cand, skip))
         .fold(0.0, f64::max);
     (clearance_px(proj, at, skip), best)
 }
@@ -33,13 +40,9 @@ fn print_offsets(
     segment: f64,
     skip: f64,
 ) {
-    let last = (proj.px.len() - 1) as f64;
-    let side = if at >= from { 1.0 } else { -1.0 };
     let own = 2.0 * proj.radius_px / proj.px_per_m / segment;
-    let row: Vec<String> = OFFSETS
-        .iter()
-        .map(|o| {
-            let cand = (from + side * o / segment).clamp(0.0, last);
+    let row: Vec<String> = tried(proj, from, at, segment)
+        .map(|(o, cand)| {
             format!(
                 "{:.0}mm {:.1}/{:.1}",
                 o * 1e3,

@@ -156,8 +156,8 @@ pub const JAW_EMPTY_BELOW: f64 = 0.2;
 /// An empty close tries again this much lower (m), at most [`REGRASP_TRIES`] times: the HIL
 /// jaw catches a strand whose centre is at most 1.25 mm below its tips, and 61 of 210 empty
 /// closes (learned HL, base seed 0) stopped 1.3–2.9 mm too high (docs/closed-loop.md,
-/// session 17). Against no retry: learned HL 132 against 123 of 144 trials, oracle HL 130
-/// against 130.
+/// session 17). Against no retry: learned HL 132 against 123 of 144 trials (the HULK
+/// before session 18's), oracle HL 130 against 130.
 pub const REGRASP_DEPTH_M: f64 = 0.0015;
 pub const REGRASP_TRIES: u8 = 2;
 
