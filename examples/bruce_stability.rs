@@ -4,8 +4,9 @@
 //! reads the picture cannot tell those copies apart, so the spread of the label across
 //! them is error no image model can remove from a metric taken against the label.
 //!
-//! `cargo run --release --example bruce_stability -- [--soft-mean TAU_PX] SIGMA_MM K DIR…`
-//! (BRUCE's rule, or the experimental `OffsetRule::SoftMean`) prints, over all
+//! `cargo run --release --example bruce_stability -- [--soft-mean|--clear-run TAU_PX]
+//! SIGMA_MM K DIR…` (the most clearance, `OffsetRule::SoftMean` or `OffsetRule::ClearRun`)
+//! prints, over all
 //! states with a Node Deletion, the median and 90th percentile of the pull and hold
 //! moves (px) and the share of copies where each moved more than 8 px (the issue's
 //! target), whether those moves kept BRUCE's crossing (another grasp offset or side) or
@@ -70,17 +71,20 @@ fn quantile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let usage = "usage: bruce_stability [--soft-mean TAU_PX] SIGMA_MM K DIR…";
+    let usage = "usage: bruce_stability [--soft-mean|--clear-run TAU_PX] SIGMA_MM K DIR…";
     let (rule, args) = match args.first().map(String::as_str) {
-        Some("--soft-mean") => {
-            let tau = args.get(1).context("--soft-mean TAU_PX")?;
-            let tau_px: f64 = tau
-                .parse()
-                .with_context(|| format!("--soft-mean {tau:?}"))?;
+        Some(flag @ ("--soft-mean" | "--clear-run")) => {
+            let tau = args.get(1).with_context(|| format!("{flag} TAU_PX"))?;
+            let tau_px: f64 = tau.parse().with_context(|| format!("{flag} {tau:?}"))?;
             if !(tau_px.is_finite() && tau_px > 0.0) {
-                bail!("--soft-mean {tau}: τ must be a positive number of pixels");
+                bail!("{flag} {tau}: τ must be a positive number of pixels");
             }
-            (OffsetRule::SoftMean { tau_px }, &args[2..])
+            let rule = if flag == "--soft-mean" {
+                OffsetRule::SoftMean { tau_px }
+            } else {
+                OffsetRule::ClearRun { tau_px }
+            };
+            (rule, &args[2..])
         }
         _ => (OffsetRule::MostClearance, &args[..]),
     };

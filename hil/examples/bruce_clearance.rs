@@ -5,10 +5,11 @@
 //! crossing had more. Under 0.6 widths (8 px of 13.3) the strands overlap in the picture,
 //! so a jaw there may close on two (failure A). BRUCE itself skips only one width, which
 //! on a bending strand counts its own cable as crowding.
-//! `cargo run --release -p untangle-hil --example bruce_clearance -- [seeds per tier]`
+//! `cargo run --release -p untangle-hil --example bruce_clearance -- [seeds per tier]
+//! [soft|clear-run]` (BRUCE's default rule, or `OffsetRule::ClearRun` at τ = 3 px).
 
 use untangle_hil::camera::Camera;
-use untangle_hil::oracle::{OFFSETS, bruce, clearance_px};
+use untangle_hil::oracle::{OFFSETS, OffsetRule, bruce_with, clearance_px};
 use untangle_hil::topology::{CrossingGraph, Projection};
 use untangle_hil::world::World;
 
@@ -67,6 +68,15 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(25);
+    let rule = match std::env::args().nth(2).as_deref() {
+        None | Some("soft") => OffsetRule::DEFAULT,
+        Some("clear-run") => OffsetRule::ClearRun { tau_px: 3.0 },
+        Some(other) => {
+            eprintln!("bruce_clearance: rule {other:?}: expected soft or clear-run");
+            std::process::exit(2);
+        }
+    };
+    println!("{rule:?}");
     let cam = Camera::overhead(640, 480);
     println!(
         "tier  states  cable px  pull crowded  crowded, a clear offset tried  hold crowded  crowded, a clear offset tried"
@@ -82,7 +92,7 @@ fn main() {
                 continue;
             };
             let segment = w.cable().segment_length();
-            let Some(nd) = bruce(&proj, &CrossingGraph::of(&proj), segment) else {
+            let Some(nd) = bruce_with(&proj, &CrossingGraph::of(&proj), segment, rule) else {
                 continue;
             };
             let w_px = 2.0 * proj.radius_px;

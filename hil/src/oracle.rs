@@ -10,9 +10,12 @@
 //! knot's loops in and tighten it). Both
 //! points sit a few segments from the crossing, where the image clearance from other
 //! strands is large, so a jaw can close on one strand: by default at the
-//! clearance-softmax mean of the tried offsets ([`OffsetRule::DEFAULT`]), which moves
-//! continuously with the cable, where the offset with the most clearance flips between
-//! near ties under sub-pixel changes (`examples/bruce_stability.rs`).
+//! clearance-softmax mean of the clear run of tried offsets around the clearest
+//! ([`OffsetRule::DEFAULT`]). That moves with the cable far more smoothly than the offset
+//! with the most clearance, which flips between near ties under sub-pixel changes
+//! (`examples/bruce_stability.rs`), and, unlike the mean of all the offsets, it does not
+//! land on a strand the cable passes between two clear groups of them
+//! (`examples/bruce_clearance.rs`).
 
 use crate::topology::{CrossingGraph, Projection};
 use nalgebra::Point2;
@@ -56,9 +59,11 @@ pub struct NodeDeletion {
     pub over_at: f64,
 }
 
+const N_OFFSETS: usize = 7;
+
 /// Offsets from the crossing tried for the grasp points (m along the cable): about one
 /// to four cable widths, so a jaw closes on the one strand.
-pub const OFFSETS: [f64; 7] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
+pub const OFFSETS: [f64; N_OFFSETS] = [0.006, 0.008, 0.010, 0.012, 0.014, 0.017, 0.020];
 
 /// Least distance between p_pull and p_hold on the table (m): two open jaws (7 mm tips
 /// and 1.5 mm fingers each) must fit side by side, or the arms collide (failure A).
@@ -75,13 +80,27 @@ pub enum OffsetRule {
     /// larger softmax sum of clearance / τ (px), the offsets' mean weighted by that
     /// softmax. Offsets too near the pull do not count (if all are, the most clearance).
     SoftMean { tau_px: f64 },
+    /// [`OffsetRule::SoftMean`] over only the run of clear offsets around the one with
+    /// the most clearance: a strand the cable passes between two clear groups of offsets
+    /// no longer pulls the mean onto itself (`examples/bruce_clearance.rs`). Each offset's
+    /// weight is its softmax times [`clear_gate`] of every offset from the clearest out to
+    /// it, so an offset joins or leaves the run continuously. The mean jumps where the
+    /// clearest offset changes: between groups (a discrete choice, like the hold's side),
+    /// and within a run by up to (1 − g) / (1 + g) of the offsets' spacing, g the tied
+    /// offsets' gate (nothing when they are fully clear). Its clearance skips
+    /// [`CLEAR_RUN_SKIP_WIDTHS`] along the cable, not one width.
+    ClearRun { tau_px: f64 },
 }
 
 impl OffsetRule {
-    /// The labels' and the oracle's rule: at τ = 3 px the 0.1 mm test above moves pull /
-    /// hold more than 8 px in 0.4 / 4.8 % of states (18.6 / 26.6 % by the most
-    /// clearance), and the oracle loop scores 113 against 110 of 144 (models/README).
-    pub const DEFAULT: OffsetRule = OffsetRule::SoftMean { tau_px: 3.0 };
+    /// The labels' and the oracle's rule since 2026-12-24 (the soft mean of all offsets
+    /// from 2026-12-18). Of 80 generated knots' pulls, 4 are crowded (under 0.6 widths
+    /// from another strand) against 28 by the soft mean, none of them with a clear offset
+    /// left untried. The oracle loop scores 137 of 144 against 130 (failure A 2 against
+    /// 9). The 0.1 mm test above moves pull / hold more than 8 px in 2.0 / 4.9 % of
+    /// states (the soft mean 0.2 / 5.9 %, the most clearance 18.6 / 26.6 %). See
+    /// models/README.md, "BRUCE's offsets".
+    pub const DEFAULT: OffsetRule = OffsetRule::ClearRun { tau_px: 3.0 };
 }
 
 /// BRUCE's next Node Deletion by [`OffsetRule::DEFAULT`]; `segment` is the cable's
@@ -110,8 +129,14 @@ pub fn bruce_with(
     let toward_right = if from_start { -1.0 } else { 1.0 };
     let place = |at, dirs: &[f64], away| match rule {
         OffsetRule::MostClearance => best_offset(proj, at, dirs, segment, away),
-        OffsetRule::SoftMean { tau_px } => soft_mean_offset(proj, at, dirs, segment, away, tau_px)
-            .unwrap_or_else(|| best_offset(proj, at, dirs, segment, away)),
+        OffsetRule::SoftMean { tau_px } => {
+            soft_mean_offset(proj, at, dirs, segment, away, tau_px, false)
+                .unwrap_or_else(|| best_offset(proj, at, dirs, segment, away))
+        }
+        OffsetRule::ClearRun { tau_px } => {
+            soft_mean_offset(proj, at, dirs, segment, away, tau_px, true)
+                .unwrap_or_else(|| best_offset(proj, at, dirs, segment, away))
+        }
     };
     let pull_at = place(under.at, &[-toward_right], None);
     let away = Some((point_at(proj, pull_at), MIN_SEPARATION * proj.px_per_m));
@@ -154,7 +179,24 @@ pub fn clearance_px(proj: &Projection, at: f64, skip: f64) -> f64 {
     best
 }
 
-/// [`OffsetRule::SoftMean`]; `None` when no offset on any side is far enough from `away`.
+/// Under this many cable widths between centre lines the strands overlap in the picture
+/// and a jaw there may close on two; from [`CLEAR_WIDTHS`] up an offset is fully clear.
+pub const CROWDED_WIDTHS: f64 = 0.6;
+pub const CLEAR_WIDTHS: f64 = 1.0;
+
+/// Strands nearer than this many cable widths along the cable are the grasp's own
+/// ([`OffsetRule::ClearRun`]): on a bending strand one width counts its own cable.
+pub const CLEAR_RUN_SKIP_WIDTHS: f64 = 1.5;
+
+/// How clear an offset with `clearance_px` is, 0 (crowded) to 1, linear between
+/// [`CROWDED_WIDTHS`] and [`CLEAR_WIDTHS`] of a cable `width_px` wide.
+pub fn clear_gate(clearance_px: f64, width_px: f64) -> f64 {
+    let (lo, hi) = (CROWDED_WIDTHS * width_px, CLEAR_WIDTHS * width_px);
+    ((clearance_px - lo) / (hi - lo)).clamp(0.0, 1.0)
+}
+
+/// [`OffsetRule::SoftMean`], or with `run_only` [`OffsetRule::ClearRun`]; `None` when no
+/// offset on any side is far enough from `away`.
 fn soft_mean_offset(
     proj: &Projection,
     at: f64,
@@ -162,27 +204,75 @@ fn soft_mean_offset(
     segment: f64,
     away: Option<(Point2<f64>, f64)>,
     tau_px: f64,
+    run_only: bool,
 ) -> Option<f64> {
     let last = (proj.px.len() - 1) as f64;
-    let skip = 2.0 * proj.radius_px / proj.px_per_m / segment;
+    let width_px = 2.0 * proj.radius_px;
+    let widths = if run_only { CLEAR_RUN_SKIP_WIDTHS } else { 1.0 };
+    let skip = widths * width_px / proj.px_per_m / segment;
     // (softmax sum, weighted sum of offsets) per side; the side with the larger sum wins.
     let mut best: Option<(f64, f64)> = None;
     for &d in dirs {
-        let (mut sum, mut weighted) = (0.0, 0.0);
-        for o in OFFSETS {
+        // Each offset's clearance, or None when it is too near `away`.
+        let clear = OFFSETS.map(|o| {
             let cand = (at + d * o / segment).clamp(0.0, last);
-            if away.is_some_and(|(p, min)| (point_at(proj, cand) - p).norm() < min) {
-                continue;
-            }
-            let w = (clearance_px(proj, cand, skip).min(1e3) / tau_px).exp();
-            sum += w;
-            weighted += w * d * o;
-        }
-        if sum > 0.0 && best.is_none_or(|(s, _)| sum > s) {
-            best = Some((sum, weighted / sum));
+            let near = away.is_some_and(|(p, min)| (point_at(proj, cand) - p).norm() < min);
+            (!near).then(|| clearance_px(proj, cand, skip).min(1e3))
+        });
+        if let Some((sum, mean)) = side_mean(&clear, width_px, tau_px, run_only)
+            && best.is_none_or(|(s, _)| sum > s)
+        {
+            best = Some((sum, d * mean));
         }
     }
     best.map(|(_, mean)| (at + mean / segment).clamp(0.0, last))
+}
+
+/// One side's (weight sum, mean offset in m) from its offsets' clearances (`None`:
+/// unusable), weighted by softmax(clearance / τ) and, with `run_only`, [`run_gates`].
+fn side_mean(
+    clear: &[Option<f64>; N_OFFSETS],
+    width_px: f64,
+    tau_px: f64,
+    run_only: bool,
+) -> Option<(f64, f64)> {
+    let gates = run_gates(clear, width_px, run_only);
+    let (mut sum, mut weighted) = (0.0, 0.0);
+    for ((o, c), g) in OFFSETS.iter().zip(clear).zip(gates) {
+        if let Some(c) = c {
+            let w = g * (c / tau_px).exp();
+            sum += w;
+            weighted += w * o;
+        }
+    }
+    (sum > 0.0).then(|| (sum, weighted / sum))
+}
+
+/// Each offset's share of the mean besides its softmax: 1 for all usable offsets, or
+/// with `run_only` 1 for the clearest and, going out from it, the product of
+/// [`clear_gate`] over the offsets passed (an unusable offset ends the run).
+fn run_gates(clear: &[Option<f64>; N_OFFSETS], width_px: f64, run_only: bool) -> [f64; N_OFFSETS] {
+    let mut gates = [if run_only { 0.0 } else { 1.0 }; N_OFFSETS];
+    if !run_only {
+        return gates;
+    }
+    let Some(anchor) = (0..clear.len())
+        .filter(|&i| clear[i].is_some())
+        .max_by(|&a, &b| clear[a].unwrap_or(0.0).total_cmp(&clear[b].unwrap_or(0.0)))
+    else {
+        return gates;
+    };
+    gates[anchor] = 1.0;
+    for step in [-1isize, 1] {
+        let mut g = 1.0;
+        let mut i = anchor as isize + step;
+        while let Some(Some(c)) = usize::try_from(i).ok().and_then(|k| clear.get(k)) {
+            g *= clear_gate(*c, width_px);
+            gates[i as usize] = g;
+            i += step;
+        }
+    }
+    gates
 }
 
 /// The offset from `at` with the most clearance; with `away = (p, d)`, only offsets at
@@ -259,18 +349,78 @@ mod tests {
         (proj, 2.0 / px_per_m)
     }
 
+    /// The clearances (BRUCE's skip, px) of the offsets 6–20 mm of the pull of the tier-1
+    /// knot of seed 990000001 (`examples/bruce_clearance.rs`): another strand crosses
+    /// the pulled one 10–12 mm out.
+    const STRAND_BETWEEN: [f64; N_OFFSETS] = [11.5, 7.3, 2.5, 2.6, 7.5, 10.4, 10.4];
+
+    #[test]
+    fn the_clear_run_keeps_the_grasp_off_a_strand_between_two_clear_groups() {
+        let clear = STRAND_BETWEEN.map(Some);
+        let width = 13.3;
+        let (_, soft) = side_mean(&clear, width, 3.0, false).unwrap();
+        let (_, run) = side_mean(&clear, width, 3.0, true).unwrap();
+        // The plain soft mean lands on the crossing strand (12.8 mm, as the probe found);
+        // the clear run stays on the clearest offset's group.
+        assert!((soft * 1e3 - 12.8).abs() < 0.1, "{soft}");
+        assert!((run - 0.006).abs() < 1e-4, "{run}");
+        // With the 17 and 20 mm offsets the clearest, the run is those two.
+        let far = [11.5, 7.3, 2.5, 2.6, 7.5, 12.0, 12.5].map(Some);
+        let (_, run) = side_mean(&far, width, 3.0, true).unwrap();
+        assert!((0.017..=0.020).contains(&run), "{run}");
+        // All crowded: the clearest alone (the most clearance's pick).
+        let crowded = [3.0, 4.0, 5.0, 6.0, 5.0, 4.0, 3.0].map(Some);
+        let (_, run) = side_mean(&crowded, width, 3.0, true).unwrap();
+        assert!((run - 0.012).abs() < 1e-9, "{run}");
+        // An unusable offset (too near the pull) ends the run.
+        let mut cut = [12.0, 12.5, 13.0, 13.3, 13.0, 12.0, 11.0].map(Some);
+        let (_, whole) = side_mean(&cut, width, 3.0, true).unwrap();
+        cut[2] = None;
+        let (_, part) = side_mean(&cut, width, 3.0, true).unwrap();
+        assert!(part > whole && part >= 0.012, "{whole} {part}");
+        assert_eq!(side_mean(&[None; N_OFFSETS], width, 3.0, true), None);
+    }
+
+    /// Offsets joining the run as their clearance grows move the mean continuously (while
+    /// the clearest stays the clearest: a new clearest in another group is a jump, as
+    /// the hold's side choice).
+    #[test]
+    fn the_clear_run_mean_is_continuous_in_each_clearance() {
+        let width = 13.3;
+        let mut last = None;
+        for k in 0..=400 {
+            let mut c = STRAND_BETWEEN;
+            c[1] = 5.0 + 6.0 * k as f64 / 400.0;
+            c[2] = 2.5 + 8.5 * k as f64 / 400.0;
+            let (_, mean) = side_mean(&c.map(Some), width, 3.0, true).unwrap();
+            if let Some(prev) = last {
+                let step: f64 = mean - prev;
+                assert!(step.abs() < 5e-5, "k {k}: {prev} -> {mean}");
+            }
+            last = Some(mean);
+        }
+        // By the end both have joined: the mean has left the 6 mm offset.
+        assert!(last.unwrap() > 0.0065, "{last:?}");
+    }
+
     /// The soft mean grasps on the same strands as BRUCE's rule, within its offsets, and
     /// moves by a fraction of a pixel when the cable does (BRUCE's rule may jump).
     #[test]
     fn the_soft_mean_offset_is_within_the_offsets_and_continuous() {
+        for rule in [
+            OffsetRule::SoftMean { tau_px: 3.0 },
+            OffsetRule::ClearRun { tau_px: 3.0 },
+        ] {
+            soft_mean_is_within_the_offsets_and_continuous(rule);
+        }
+    }
+
+    fn soft_mean_is_within_the_offsets_and_continuous(rule: OffsetRule) {
         let (proj, seg) = one_crossing(0.0);
         let graph = CrossingGraph::of(&proj);
-        let rule = OffsetRule::SoftMean { tau_px: 3.0 };
-        assert_eq!(OffsetRule::DEFAULT, rule);
         let paper =
             bruce_with(&proj, &graph, seg, OffsetRule::MostClearance).expect("a Node Deletion");
-        let soft = bruce(&proj, &graph, seg).expect("a Node Deletion");
-        assert_eq!(bruce_with(&proj, &graph, seg, rule), Some(soft));
+        let soft = bruce_with(&proj, &graph, seg, rule).expect("a Node Deletion");
         assert_eq!(
             (soft.vertex, soft.under_at, soft.over_at),
             (paper.vertex, paper.under_at, paper.over_at)

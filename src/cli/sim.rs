@@ -34,6 +34,15 @@ enum PerceptionMode {
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
+enum SoftRule {
+    /// Every offset on the chosen side (`OffsetRule::SoftMean`, the rule of 2026-12-18).
+    SoftMean,
+    /// Only the run of clear offsets around the clearest (`OffsetRule::ClearRun`), so a
+    /// strand the cable passes between two clear groups does not draw the grasp onto it.
+    ClearRun,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, ValueEnum)]
 enum TransportMode {
     /// In-process, on virtual time: deterministic and faster than real time.
     Lockstep,
@@ -118,13 +127,23 @@ pub struct SimArgs {
     #[arg(long, value_name = "N")]
     contact_stop: Option<f64>,
     /// `--perception oracle`: the oracle places pull and hold at the softmax(clearance /
-    /// TAU) mean of BRUCE's offsets, as the training labels (default 3 px).
+    /// TAU) mean of BRUCE's offsets, as the training labels (default 3 px; which offsets:
+    /// `--oracle-offset-rule`).
     #[arg(long, value_name = "TAU_PX", conflicts_with = "oracle_argmax_offsets")]
     oracle_soft_offsets: Option<f64>,
     /// `--perception oracle`: the oracle places pull and hold at the offset with the most
     /// clearance, as every run before 2026-12-18 (its labels flip between near ties).
     #[arg(long)]
     oracle_argmax_offsets: bool,
+    /// `--perception oracle`: which offsets the soft mean takes (default: the labels'
+    /// rule, `hil::oracle::OffsetRule::DEFAULT`, the clear run since 2026-12-24).
+    #[arg(
+        long,
+        value_enum,
+        value_name = "RULE",
+        conflicts_with = "oracle_argmax_offsets"
+    )]
+    oracle_offset_rule: Option<SoftRule>,
     /// After contact a descent goes MM further before the jaw closes (default 0).
     #[arg(long, value_name = "MM")]
     contact_overshoot: Option<f64>,
@@ -251,6 +270,11 @@ fn source_spec(args: &SimArgs) -> SourceSpec {
             ..ClearanceConfig::default()
         }),
         oracle_soft_tau_px: oracle_soft_tau_px(args),
+        oracle_clear_run: oracle_soft_tau_px(args).is_some()
+            && match args.oracle_offset_rule {
+                Some(rule) => rule == SoftRule::ClearRun,
+                None => SourceSpec::DEFAULT_ORACLE_CLEAR_RUN,
+            },
     }
 }
 

@@ -36,6 +36,10 @@ pub enum SeeError {
     Mode(String),
     #[error("the cable contour is needed ({0}) and none was found")]
     NoContour(&'static str),
+    #[error(
+        "oracle_clear_run is set without oracle_soft_tau_px: the clear run's soft mean needs a τ"
+    )]
+    ClearRunWithoutTau,
     #[error("oracle_soft_tau_px {0}: the soft offsets' τ must be a positive number of pixels")]
     SoftTau(f64),
 }
@@ -56,17 +60,25 @@ pub struct SourceSpec {
     /// The oracle places pull and hold by `OffsetRule::SoftMean` with this τ (px);
     /// `None`: by the most clearance (`OffsetRule::MostClearance`), as every log from
     /// before 2026-12-18 did, so they replay as run. `untangle sim` records τ = 3 unless
-    /// told `--oracle-argmax-offsets`.
+    /// told `--oracle-argmax-offsets`, and `oracle_clear_run` with the default rule.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oracle_soft_tau_px: Option<f64>,
+    /// With `oracle_soft_tau_px`: the soft mean over only the run of clear offsets around
+    /// the clearest (`OffsetRule::ClearRun`); logs from before it have none and replay
+    /// as the plain soft mean they ran.
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub oracle_clear_run: bool,
 }
 
 impl SourceSpec {
     /// `oracle_soft_tau_px` for the oracle's default rule, the labels'.
     pub const DEFAULT_ORACLE_SOFT_TAU_PX: Option<f64> = match OffsetRule::DEFAULT {
-        OffsetRule::SoftMean { tau_px } => Some(tau_px),
+        OffsetRule::SoftMean { tau_px } | OffsetRule::ClearRun { tau_px } => Some(tau_px),
         OffsetRule::MostClearance => None,
     };
+    /// `oracle_clear_run` for the oracle's default rule.
+    pub const DEFAULT_ORACLE_CLEAR_RUN: bool =
+        matches!(OffsetRule::DEFAULT, OffsetRule::ClearRun { .. });
 
     /// The perception for one trial; the oracle's noise is seeded with `seed`.
     pub fn build(&self, seed: u64) -> Result<Source, SeeError> {
@@ -74,13 +86,18 @@ impl SourceSpec {
             "oracle" => Ok(Source::Oracle {
                 noise_px: self.oracle_noise,
                 rng: <ChaCha8Rng as rand::SeedableRng>::seed_from_u64(seed),
-                offsets: match self.oracle_soft_tau_px {
-                    Some(tau_px) if tau_px.is_finite() && tau_px > 0.0 => {
-                        OffsetRule::SoftMean { tau_px }
+                offsets: match (self.oracle_soft_tau_px, self.oracle_clear_run) {
+                    (Some(tau_px), clear_run) if tau_px.is_finite() && tau_px > 0.0 => {
+                        if clear_run {
+                            OffsetRule::ClearRun { tau_px }
+                        } else {
+                            OffsetRule::SoftMean { tau_px }
+                        }
                     }
                     // A log's spec is input: a τ the softmax cannot use is an error.
-                    Some(bad) => return Err(SeeError::SoftTau(bad)),
-                    None => OffsetRule::MostClearance,
+                    (Some(bad), _) => return Err(SeeError::SoftTau(bad)),
+                    (None, true) => return Err(SeeError::ClearRunWithoutTau),
+                    (None, false) => OffsetRule::MostClearance,
                 },
             }),
             "learned" => {

@@ -135,6 +135,7 @@ mod tests {
             clearance: None,
             models: "models".into(),
             oracle_soft_tau_px: None,
+            oracle_clear_run: false,
         };
         let mut eyes = Eyes::new(spec.build(1).unwrap(), setup.contour.clone());
         assert!(eyes.wants_reference());

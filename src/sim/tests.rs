@@ -43,6 +43,7 @@ fn oracle() -> SourceSpec {
         clearance: None,
         models: "models".into(),
         oracle_soft_tau_px: SourceSpec::DEFAULT_ORACLE_SOFT_TAU_PX,
+        oracle_clear_run: SourceSpec::DEFAULT_ORACLE_CLEAR_RUN,
     }
 }
 
@@ -114,6 +115,30 @@ fn the_clearance_check_is_recorded_in_the_perception_spec_and_old_logs_read_as_o
     };
     let back: SourceSpec = serde_json::from_value(serde_json::to_value(&on).unwrap()).unwrap();
     assert_eq!(back, on);
+    // Logs from before the clear run read as the plain soft mean they ran; the default
+    // oracle records which it is only when it is the clear run.
+    assert!(!spec.oracle_clear_run);
+    assert_eq!(
+        serde_json::to_value(oracle())
+            .unwrap()
+            .get("oracle_clear_run")
+            .is_some(),
+        SourceSpec::DEFAULT_ORACLE_CLEAR_RUN
+    );
+    let run = SourceSpec {
+        oracle_clear_run: true,
+        ..oracle()
+    };
+    let back: SourceSpec = serde_json::from_value(serde_json::to_value(&run).unwrap()).unwrap();
+    assert_eq!(back, run);
+    // The clear run without a τ (a hand-edited log) is refused by name.
+    let no_tau = SourceSpec {
+        oracle_soft_tau_px: None,
+        oracle_clear_run: true,
+        ..oracle()
+    };
+    let err = no_tau.build(1).err().expect("refused").to_string();
+    assert!(err.contains("oracle_clear_run"), "{err}");
     // A τ no softmax can use (a hand-edited log) is an error naming the field.
     for bad in [0.0, -3.0, f64::NAN] {
         let spec = SourceSpec {

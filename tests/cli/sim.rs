@@ -26,6 +26,18 @@ fn arguments_no_trial_can_use_are_refused_by_name() {
             &["--oracle-soft-offsets", "3", "--oracle-argmax-offsets"][..],
             "oracle-argmax-offsets",
         ),
+        (
+            &[
+                "--oracle-offset-rule",
+                "clear-run",
+                "--oracle-argmax-offsets",
+            ][..],
+            "oracle-argmax-offsets",
+        ),
+        (
+            &["--oracle-offset-rule", "widest"][..],
+            "oracle-offset-rule",
+        ),
     ] {
         let mut all = vec!["sim", "--trials", "1", "--out", out];
         all.extend_from_slice(args);
