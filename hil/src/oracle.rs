@@ -180,8 +180,10 @@ pub fn clearance_px(proj: &Projection, at: f64, skip: f64) -> f64 {
 }
 
 /// Under this many cable widths between centre lines the strands overlap in the picture
-/// and a jaw there may close on two; from [`CLEAR_WIDTHS`] up an offset is fully clear.
+/// and a jaw there may close on two ([`clear_gate`] 0).
 pub const CROWDED_WIDTHS: f64 = 0.6;
+/// From this many cable widths between centre lines up an offset is fully clear
+/// ([`clear_gate`] 1).
 pub const CLEAR_WIDTHS: f64 = 1.0;
 
 /// Strands nearer than this many cable widths along the cable are the grasp's own
@@ -210,7 +212,7 @@ fn soft_mean_offset(
     let width_px = 2.0 * proj.radius_px;
     let widths = if run_only { CLEAR_RUN_SKIP_WIDTHS } else { 1.0 };
     let skip = widths * width_px / proj.px_per_m / segment;
-    // (softmax sum, weighted sum of offsets) per side; the side with the larger sum wins.
+    // (weight sum, signed mean offset) of the side with the larger sum so far.
     let mut best: Option<(f64, f64)> = None;
     for &d in dirs {
         // Each offset's clearance, or None when it is too near `away`.
