@@ -4,6 +4,7 @@
 
 use untangle_hil::camera::Camera;
 use untangle_hil::knots::{KnotClass, Tier};
+use untangle_hil::oracle::OffsetRule;
 use untangle_hil::scripted::oracle_node_deletion_trial;
 use untangle_hil::world::World;
 
@@ -27,7 +28,7 @@ fn main() {
                     continue;
                 }
             };
-            match oracle_node_deletion_trial(&mut w, &camera) {
+            match oracle_node_deletion_trial(&mut w, &camera, OffsetRule::DEFAULT) {
                 Ok(Some(o)) => {
                     n += 1;
                     ok += usize::from(o.reduced());

@@ -22,9 +22,18 @@ pub fn crossing_count(world: &World, camera: &Camera) -> Option<usize> {
 
 /// The oracle's next Node Deletion on the current state.
 pub fn oracle_node_deletion(world: &World, camera: &Camera) -> Option<NodeDeletion> {
+    oracle_node_deletion_with(world, camera, oracle::OffsetRule::DEFAULT)
+}
+
+/// [`oracle_node_deletion`] with its grasps placed by `rule`.
+pub fn oracle_node_deletion_with(
+    world: &World,
+    camera: &Camera,
+    rule: oracle::OffsetRule,
+) -> Option<NodeDeletion> {
     let proj = Projection::new(world.cable_points(), world.cable_radius(), camera)?;
     let graph = CrossingGraph::of(&proj);
-    oracle::bruce(&proj, &graph, world.cable().segment_length())
+    oracle::bruce_with(&proj, &graph, world.cable().segment_length(), rule)
 }
 
 /// The 3D point and xy tangent of cable position `at` (node units).
@@ -232,11 +241,12 @@ impl NodeDeletionOutcome {
 pub fn oracle_node_deletion_trial(
     world: &mut World,
     camera: &Camera,
+    rule: oracle::OffsetRule,
 ) -> Result<Option<NodeDeletionOutcome>, WorldError> {
     let Some(before) = crossing_count(world, camera) else {
         return Ok(None);
     };
-    let Some(nd) = oracle_node_deletion(world, camera) else {
+    let Some(nd) = oracle_node_deletion_with(world, camera, rule) else {
         return Ok(None);
     };
     execute_node_deletion(world, &nd)?;
@@ -254,6 +264,14 @@ mod tests {
     /// gaps and grip slides, is `examples/nd_probe.rs`: 17/20 at 10 seeds per class).
     /// It failed (1/6) while a grip let go at once when overloaded; the grip now slides
     /// (`World::SLIP_STRAIN`), so the pull keeps drawing the tail through the crossing.
+    ///
+    /// The grasps are the soft mean's (`OffsetRule::SoftMean`, 20/20 in the probe), not
+    /// the default clear run's: this open-loop pull, with the jaw opened to 12 mm and no
+    /// grasp check, reduces 15/20 with it (overhand 5/10). In all 5 the pull jaw closed
+    /// on two strands: the clear run counts an offset fully clear at one cable width
+    /// between centre lines, where a 12 mm open jaw still spans the other strand. The
+    /// closed loop, which this test does not run, scores the clear run higher
+    /// (docs/closed-loop.md, "BRUCE's clear run"). This test is about the physics.
     #[test]
     fn oracle_node_deletion_reduces_crossings_of_tier_one_knots() {
         let cam = Camera::overhead(640, 480);
@@ -261,7 +279,10 @@ mod tests {
             let mut reduced = 0;
             for seed in 0..6 {
                 let mut w = World::generate(1, Some(*k), seed).unwrap();
-                let o = oracle_node_deletion_trial(&mut w, &cam).unwrap().unwrap();
+                let soft = oracle::OffsetRule::SoftMean { tau_px: 3.0 };
+                let o = oracle_node_deletion_trial(&mut w, &cam, soft)
+                    .unwrap()
+                    .unwrap();
                 reduced += usize::from(o.reduced());
             }
             // "In most seeds" (issue 3): a clear majority of 6.
