@@ -267,10 +267,9 @@ mod tests {
     ///
     /// The grasps are the soft mean's (`OffsetRule::SoftMean`, 20/20 in the probe), not
     /// the default clear run's: this open-loop pull, with the jaw opened to 12 mm and no
-    /// grasp check, reduces 15/20 with it (overhand 5/10). In all 5 the pull jaw closed
-    /// on two strands: the clear run counts an offset fully clear at one cable width
-    /// between centre lines, where a 12 mm open jaw still spans the other strand. The
-    /// closed loop, which this test does not run, scores the clear run higher
+    /// grasp check, reduces 15/20 with it (overhand 5/10); in all 5 the pull jaw closed
+    /// on two strands, for a reason not yet found (a wider clear gate does not help).
+    /// The closed loop, which this test does not run, scores the clear run higher
     /// (docs/closed-loop.md, "BRUCE's clear run"). This test is about the physics.
     #[test]
     fn oracle_node_deletion_reduces_crossings_of_tier_one_knots() {
