@@ -31,6 +31,7 @@ fn main() {
                 }
             };
             let before = crossing_count(&w, &cam).unwrap_or(0);
+            let seg_mm = w.cable().segment_length() * 1e3;
             let Some(nd) = oracle_node_deletion(&w, &cam) else {
                 println!("{k} {seed}: no oracle move");
                 continue;
@@ -98,9 +99,11 @@ fn main() {
             ok += usize::from(after < before && !void);
             voids += usize::from(void);
             println!(
-                "{k} {seed}: crossings {before}→{after} slips {} first slip [{slip_phase}] min gap {gap:.2} ({gap_phase}){}",
+                "{k} {seed}: crossings {before}→{after} slips {} first slip [{slip_phase}] min gap {gap:.2} ({gap_phase}){}; pull {:.1} mm, hold {:.1} mm from the crossing",
                 w.slips() - slips0,
-                if void { " VOID" } else { "" }
+                if void { " VOID" } else { "" },
+                (nd.pull_at - nd.under_at).abs() * seg_mm,
+                (nd.hold_at - nd.over_at) * seg_mm,
             );
             if !multi.is_empty() {
                 println!("  {multi}");

@@ -268,7 +268,8 @@ mod tests {
     /// The grasps are the soft mean's (`OffsetRule::SoftMean`, 20/20 in the probe), not
     /// the default clear run's: this open-loop pull, with the jaw opened to 12 mm and no
     /// grasp check, reduces 15/20 with it (overhand 5/10); in all 5 the pull jaw closed
-    /// on two strands, for a reason not yet found (a wider clear gate does not help).
+    /// on two strands, and the hold had moved to the far side of its crossing (−20 mm
+    /// against +10 mm).
     /// The closed loop, which this test does not run, scores the clear run higher
     /// (docs/closed-loop.md, "BRUCE's clear run"). This test is about the physics.
     #[test]
