@@ -275,11 +275,11 @@ mod tests {
     #[test]
     fn oracle_node_deletion_reduces_crossings_of_tier_one_knots() {
         let cam = Camera::overhead(640, 480);
+        let soft = oracle::OffsetRule::SoftMean { tau_px: 3.0 };
         for k in Tier::new(1).unwrap().classes() {
             let mut reduced = 0;
             for seed in 0..6 {
                 let mut w = World::generate(1, Some(*k), seed).unwrap();
-                let soft = oracle::OffsetRule::SoftMean { tau_px: 3.0 };
                 let o = oracle_node_deletion_trial(&mut w, &cam, soft)
                     .unwrap()
                     .unwrap();
