@@ -87,8 +87,10 @@ pub enum OffsetRule {
     /// it, so an offset joins or leaves the run continuously. The mean jumps where the
     /// clearest offset changes: between groups (a discrete choice, like the hold's side),
     /// and within a run by up to (1 − g) / (1 + g) of the offsets' spacing, g the tied
-    /// offsets' gate (nothing when they are fully clear). Its clearance skips
-    /// [`CLEAR_RUN_SKIP_WIDTHS`] along the cable, not one width.
+    /// offsets' gate (nothing when they are fully clear). The softmax weighs the soft
+    /// mean's clearances (skipping one cable width along the cable); the clearest offset
+    /// and the gates use clearances that skip [`CLEAR_RUN_GATE_SKIP_WIDTHS`], since one
+    /// width counts a bending strand's own cable as crowding it.
     ClearRun { tau_px: f64 },
 }
 
@@ -96,10 +98,11 @@ impl OffsetRule {
     /// The labels' and the oracle's rule since 2026-12-24 (the soft mean of all offsets
     /// from 2026-12-18). Of 80 generated knots' pulls, 4 are crowded (under 0.6 widths
     /// from another strand) against 28 by the soft mean, none of them with a clear offset
-    /// left untried. The oracle loop scores 137 of 144 against 130 (failure A 2 against
-    /// 9). The 0.1 mm test above moves pull / hold more than 8 px in 2.0 / 4.9 % of
-    /// states (the soft mean 0.2 / 5.9 %, the most clearance 18.6 / 26.6 %). See
-    /// models/README.md, "BRUCE's offsets".
+    /// left untried. The oracle loop scores 136 of 144 against 130 (failure A 3 against
+    /// 9), and open loop its tier-1 Node Deletions reduce 20 of 20, as the soft mean's.
+    /// The 0.1 mm test above moves pull / hold more than 8 px in 1.5 / 5.0 % of states
+    /// (the soft mean 0.2 / 4.8 %, the most clearance 18.6 / 26.6 % on other states).
+    /// See docs/closed-loop.md, "BRUCE's clear run".
     pub const DEFAULT: OffsetRule = OffsetRule::ClearRun { tau_px: 3.0 };
 }
 
@@ -186,9 +189,14 @@ pub const CROWDED_WIDTHS: f64 = 0.6;
 /// ([`clear_gate`] 1).
 pub const CLEAR_WIDTHS: f64 = 1.0;
 
-/// Strands nearer than this many cable widths along the cable are the grasp's own
-/// ([`OffsetRule::ClearRun`]): on a bending strand one width counts its own cable.
-pub const CLEAR_RUN_SKIP_WIDTHS: f64 = 1.5;
+/// Strands nearer than this many cable widths along the cable are the grasp's own when
+/// [`OffsetRule::ClearRun`] picks its clearest offset and gates the run. With one width
+/// a bending strand's own cable comes within a width and the gates follow its bends: a
+/// 0.1 mm change of the cable moved pull / hold more than 8 px in 7.9 / 15.4 % of
+/// states (`examples/bruce_stability.rs`). In the softmax weights this skip also moved
+/// the hold to the far side of its crossing in 5 of 20 open-loop tier-1 Node Deletions
+/// (`examples/nd_probe.rs`), so the weights keep the soft mean's one width.
+pub const CLEAR_RUN_GATE_SKIP_WIDTHS: f64 = 1.5;
 
 /// How clear an offset with `clearance_px` is, 0 (crowded) to 1, linear between
 /// [`CROWDED_WIDTHS`] and [`CLEAR_WIDTHS`] of a cable `width_px` wide.
@@ -210,18 +218,26 @@ fn soft_mean_offset(
 ) -> Option<f64> {
     let last = (proj.px.len() - 1) as f64;
     let width_px = 2.0 * proj.radius_px;
-    let widths = if run_only { CLEAR_RUN_SKIP_WIDTHS } else { 1.0 };
-    let skip = widths * width_px / proj.px_per_m / segment;
+    // Strands within one cable width along the cable are the grasp's own.
+    let skip = width_px / proj.px_per_m / segment;
+    let gate_skip = CLEAR_RUN_GATE_SKIP_WIDTHS * skip;
     // (weight sum, signed mean offset) of the side with the larger sum so far.
     let mut best: Option<(f64, f64)> = None;
     for &d in dirs {
-        // Each offset's clearance, or None when it is too near `away`.
-        let clear = OFFSETS.map(|o| {
+        // Each offset's cable position, or None when it is too near `away`.
+        let cands = OFFSETS.map(|o| {
             let cand = (at + d * o / segment).clamp(0.0, last);
             let near = away.is_some_and(|(p, min)| (point_at(proj, cand) - p).norm() < min);
-            (!near).then(|| clearance_px(proj, cand, skip).min(1e3))
+            (!near).then_some(cand)
         });
-        if let Some((sum, mean)) = side_mean(&clear, width_px, tau_px, run_only)
+        let clear_with = |skip| cands.map(|c| c.map(|c| clearance_px(proj, c, skip).min(1e3)));
+        let clear = clear_with(skip);
+        let gate_clear = if run_only {
+            clear_with(gate_skip)
+        } else {
+            clear
+        };
+        if let Some((sum, mean)) = side_mean(&clear, &gate_clear, width_px, tau_px, run_only)
             && best.is_none_or(|(s, _)| sum > s)
         {
             best = Some((sum, d * mean));
@@ -231,14 +247,16 @@ fn soft_mean_offset(
 }
 
 /// One side's (weight sum, mean offset in m) from its offsets' clearances (`None`:
-/// unusable), weighted by softmax(clearance / τ) and, with `run_only`, [`run_gates`].
+/// unusable), weighted by softmax(clearance / τ) and, with `run_only`, [`run_gates`] of
+/// `gate_clear` (the same offsets' clearances for the run).
 fn side_mean(
     clear: &[Option<f64>; N_OFFSETS],
+    gate_clear: &[Option<f64>; N_OFFSETS],
     width_px: f64,
     tau_px: f64,
     run_only: bool,
 ) -> Option<(f64, f64)> {
-    let gates = run_gates(clear, width_px, run_only);
+    let gates = run_gates(gate_clear, width_px, run_only);
     let (mut sum, mut weighted) = (0.0, 0.0);
     for ((o, c), g) in OFFSETS.iter().zip(clear).zip(gates) {
         if let Some(c) = c {
@@ -360,27 +378,58 @@ mod tests {
     fn the_clear_run_keeps_the_grasp_off_a_strand_between_two_clear_groups() {
         let clear = STRAND_BETWEEN.map(Some);
         let width = 13.3;
-        let (_, soft) = side_mean(&clear, width, 3.0, false).unwrap();
-        let (_, run) = side_mean(&clear, width, 3.0, true).unwrap();
+        let (_, soft) = side_mean(&clear, &clear, width, 3.0, false).unwrap();
+        let (_, run) = side_mean(&clear, &clear, width, 3.0, true).unwrap();
         // The plain soft mean lands on the crossing strand (12.8 mm, as the probe found);
         // the clear run stays on the clearest offset's group.
         assert!((soft * 1e3 - 12.8).abs() < 0.1, "{soft}");
         assert!((run - 0.006).abs() < 1e-4, "{run}");
         // With the 17 and 20 mm offsets the clearest, the run is those two.
         let far = [11.5, 7.3, 2.5, 2.6, 7.5, 12.0, 12.5].map(Some);
-        let (_, run) = side_mean(&far, width, 3.0, true).unwrap();
+        let (_, run) = side_mean(&far, &far, width, 3.0, true).unwrap();
         assert!((0.017..=0.020).contains(&run), "{run}");
         // All crowded: the clearest alone (the most clearance's pick).
         let crowded = [3.0, 4.0, 5.0, 6.0, 5.0, 4.0, 3.0].map(Some);
-        let (_, run) = side_mean(&crowded, width, 3.0, true).unwrap();
+        let (_, run) = side_mean(&crowded, &crowded, width, 3.0, true).unwrap();
         assert!((run - 0.012).abs() < 1e-9, "{run}");
         // An unusable offset (too near the pull) ends the run.
         let mut cut = [12.0, 12.5, 13.0, 13.3, 13.0, 12.0, 11.0].map(Some);
-        let (_, whole) = side_mean(&cut, width, 3.0, true).unwrap();
+        let (_, whole) = side_mean(&cut, &cut, width, 3.0, true).unwrap();
         cut[2] = None;
-        let (_, part) = side_mean(&cut, width, 3.0, true).unwrap();
+        let (_, part) = side_mean(&cut, &cut, width, 3.0, true).unwrap();
         assert!(part > whole && part >= 0.012, "{whole} {part}");
-        assert_eq!(side_mean(&[None; N_OFFSETS], width, 3.0, true), None);
+        assert_eq!(
+            side_mean(&[None; N_OFFSETS], &[None; N_OFFSETS], width, 3.0, true),
+            None
+        );
+    }
+
+    /// The run is found in the gate clearances, the softmax weighs the soft mean's: a
+    /// bend of the grasped strand that crowds the 6 mm offset in the one-width reading
+    /// does not move the run off it.
+    #[test]
+    fn the_clear_run_finds_its_run_in_the_gate_clearances() {
+        let width = 13.3;
+        let gate_clear = STRAND_BETWEEN.map(Some);
+        let mut clear = gate_clear;
+        clear[0] = Some(7.0); // the strand's own bend, under one width along the cable
+        let (_, run) = side_mean(&clear, &gate_clear, width, 3.0, true).unwrap();
+        assert!((run - 0.006).abs() < 1e-4, "{run}");
+        // Read from the one-width clearances alone, the clearest is the far group.
+        let (_, own) = side_mean(&clear, &clear, width, 3.0, true).unwrap();
+        assert!(own > 0.014, "{own}");
+        // Within the run the weights are the soft mean's: with the 8 mm offset in the
+        // run, its clearance in the one-width reading draws the mean towards it.
+        let mut gates = gate_clear;
+        (gates[0], gates[1]) = (Some(14.0), Some(13.3));
+        let (_, base) = side_mean(&clear, &gates, width, 3.0, true).unwrap();
+        let mut clearer = clear;
+        clearer[1] = Some(11.0);
+        let (_, drawn) = side_mean(&clearer, &gates, width, 3.0, true).unwrap();
+        assert!(
+            (0.006..0.008).contains(&base) && drawn > base + 5e-4,
+            "{base} {drawn}"
+        );
     }
 
     /// Offsets joining the run as their clearance grows move the mean continuously (while
@@ -394,7 +443,7 @@ mod tests {
             let mut c = STRAND_BETWEEN;
             c[1] = 5.0 + 6.0 * k as f64 / 400.0;
             c[2] = 2.5 + 8.5 * k as f64 / 400.0;
-            let (_, mean) = side_mean(&c.map(Some), width, 3.0, true).unwrap();
+            let (_, mean) = side_mean(&c.map(Some), &c.map(Some), width, 3.0, true).unwrap();
             if let Some(prev) = last {
                 let step: f64 = mean - prev;
                 assert!(step.abs() < 5e-5, "k {k}: {prev} -> {mean}");

@@ -265,22 +265,16 @@ mod tests {
     /// It failed (1/6) while a grip let go at once when overloaded; the grip now slides
     /// (`World::SLIP_STRAIN`), so the pull keeps drawing the tail through the crossing.
     ///
-    /// The grasps are the soft mean's (`OffsetRule::SoftMean`, 20/20 in the probe), not
-    /// the default clear run's: this open-loop pull, with the jaw opened to 12 mm and no
-    /// grasp check, reduces 15/20 with it (overhand 5/10); in all 5 the pull jaw closed
-    /// on two strands, and the hold had moved to the far side of its crossing (−20 mm
-    /// against +10 mm).
-    /// The closed loop, which this test does not run, scores the clear run higher
-    /// (docs/closed-loop.md, "BRUCE's clear run"). This test is about the physics.
+    /// The grasps are the default rule's (the clear run, 20/20 in the probe, as the soft
+    /// mean). The clear run's first version, skipping 1.5 widths, reduced 15/20 here.
     #[test]
     fn oracle_node_deletion_reduces_crossings_of_tier_one_knots() {
         let cam = Camera::overhead(640, 480);
-        let soft = oracle::OffsetRule::SoftMean { tau_px: 3.0 };
         for k in Tier::new(1).unwrap().classes() {
             let mut reduced = 0;
             for seed in 0..6 {
                 let mut w = World::generate(1, Some(*k), seed).unwrap();
-                let o = oracle_node_deletion_trial(&mut w, &cam, soft)
+                let o = oracle_node_deletion_trial(&mut w, &cam, oracle::OffsetRule::DEFAULT)
                     .unwrap()
                     .unwrap();
                 reduced += usize::from(o.reduced());
