@@ -369,9 +369,9 @@ mod tests {
         (proj, 2.0 / px_per_m)
     }
 
-    /// The clearances (BRUCE's skip, px) of the offsets 6–20 mm of the pull of the tier-1
-    /// knot of seed 990000001 (`examples/bruce_clearance.rs`): another strand crosses
-    /// the pulled one 10–12 mm out.
+    /// The clearances (px, skipping 1.5 widths: the run's reading) of the offsets 6–20 mm
+    /// of the pull of the tier-1 knot of seed 990000001 (`examples/bruce_clearance.rs`):
+    /// another strand crosses the pulled one 10–12 mm out.
     const STRAND_BETWEEN: [f64; N_OFFSETS] = [11.5, 7.3, 2.5, 2.6, 7.5, 10.4, 10.4];
 
     #[test]

@@ -266,7 +266,7 @@ mod tests {
     /// (`World::SLIP_STRAIN`), so the pull keeps drawing the tail through the crossing.
     ///
     /// The grasps are the default rule's (the clear run, 20/20 in the probe, as the soft
-    /// mean). The clear run's first version, skipping 1.5 widths, reduced 15/20 here.
+    /// mean). The clear run's first version, skipping 1.5 widths, reduced 15/20 there.
     #[test]
     fn oracle_node_deletion_reduces_crossings_of_tier_one_knots() {
         let cam = Camera::overhead(640, 480);
