@@ -422,13 +422,16 @@ def warp_maps(maps, a, stride):
     return common.warp(maps, (torch.linalg.inv(s) @ full @ s)[:, :2, :], padding="zeros")
 
 
-def evaluate(net, x, pts, has_oracle, rows=None):
+def evaluate(net, x, pts, has_oracle, rows=None, scale=1.0):
+    """x: the pooled scenes in any dtype, times `scale` to the net's 0-1 input. Each batch
+    is converted and decoded on its own: the whole set as float (12 GB for 12 000 cached
+    scenes, twice over for `x.float() / 255`) got the training run OOM-killed."""
     net.eval()
     preds = []
     with torch.no_grad():
         for i in range(0, len(x), 32):
-            preds.append(torch.sigmoid(net(x[i:i + 32].float())).numpy())
-    pred = decode(np.concatenate(preds))
+            preds.append(decode(torch.sigmoid(net(x[i:i + 32].float() * scale)).numpy()))
+    pred = np.concatenate(preds)
     err = np.linalg.norm(pred - pts.numpy(), axis=2)  # B x 4
     m = has_oracle.numpy()
     res = {
@@ -616,7 +619,7 @@ def main():
         if (time.time() - t.t0) / 60 > args.minutes:
             print("time budget reached", flush=True)
             break
-    res = {"train": evaluate(net, x.float() / 255.0, pts, has_o)[0]}
+    res = {"train": evaluate(net, x, pts, has_o, scale=1.0 / 255.0)[0]}
     if val:
         res["heldout"] = evaluate(net, val[1], val[2], val[3], val[0])[0]
     size = common.export(Exported(net, POOL), torch.zeros(1, 3, common.FRAME_H, common.FRAME_W),

@@ -103,8 +103,8 @@ def main():
         net.eval()
         res = {}
         for d, (r, xs, p, h) in sets:
-            res[d] = hulk.evaluate(net, xs.float(), p, h, r)[0]
-        res["all"], pred = hulk.evaluate(net, x.float(), pts, ho, rows)
+            res[d] = hulk.evaluate(net, xs, p, h, r)[0]
+        res["all"], pred = hulk.evaluate(net, x, pts, ho, rows)
         if args.by_trace:
             res["pull_grasp_by_trace"] = by_trace(rows, pred, ho.numpy())
         out[path] = res
