@@ -131,15 +131,15 @@ fn heldout_states(want: usize) -> Vec<State> {
 ///
 /// HULK's endpoint errors are bimodal (right, ~1–3 px, or on the wrong end/strand), so the
 /// test checks the rate within 8 px, robust on a few scenes, rather than the median. The
-/// card's figures (seed 900 regenerated with BRUCE's clear run, the HULK of session 22
-/// trained with three rounds of the loop's own states, models/README.md) are 92 % within
-/// 8 px, pull 11.6 px, hold 27.3 px (the HULK before it: 92 %, 11.8 px, 28.2 px on the same
-/// set; over 793 held-out states, 565 of them the loop's own, pull 7.4 / hold 22.9 px against
-/// 9.4 / 24.8). Here (17 states of seed 977) it measured 100 %, 0.5 px, pull 5.5 px,
-/// hold 6.3 px (the HULK before it: 5.2 / 4.7 px).
-const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.92;
-const HULK_PULL_MEDIAN_PX: f64 = 11.6;
-const HULK_HOLD_MEDIAN_PX: f64 = 27.3;
+/// card's figures (seed 900 regenerated with BRUCE's clear run, the HULK of session 23
+/// trained with four more generated sets, models/README.md) are 91 % within 8 px, pull
+/// 6.2 px, hold 27.6 px (the HULK before it: 92 %, 11.6 px, 27.3 px on the same set; over
+/// 793 held-out states, 565 of them the loop's own, pull 7.3 / hold 15.7 px against
+/// 7.4 / 22.9). Here (17 states of seed 977) it measured 100 %, 0.5 px, pull 4.5 px,
+/// hold 4.7 px (the HULK before it: 5.5 / 6.3 px).
+const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.91;
+const HULK_PULL_MEDIAN_PX: f64 = 6.2;
+const HULK_HOLD_MEDIAN_PX: f64 = 27.6;
 const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 /// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
