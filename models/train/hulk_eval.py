@@ -8,7 +8,9 @@ per dataset and on all of them. With two models it also counts, scene by scene, 
 one put pull and hold closer to the label: on a few dozen scenes a paired count says
 more than two medians. `--by-kind` adds each set's rows split by the kind of state:
 the generated knot (step 0), right after the Reidemeister move (step 0 of a
-`--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1).
+`--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1). `--roles`
+counts how often pull and hold trade places: both on their own labels, swapped, or one
+on the other's label while its own is further than 8 px.
 """
 import argparse
 import json
@@ -42,6 +44,22 @@ def by_kind(loaded):
         if idx:
             t = torch.tensor(idx)
             yield k, ([r[i] for i in idx], xs[t], p[t], h[t])
+
+
+def roles(pred, pts, has_oracle, within=8.0):
+    """Of the scenes with an oracle move: pull and hold each within `within` px of its
+    own label, of the other's (both: swapped), or one on the other's label alone."""
+    m = has_oracle.numpy()
+    p, t = pred[m], pts.numpy()[m]
+    near = lambda a, b: np.linalg.norm(p[:, a] - t[:, b], axis=1) <= within
+    own_p, own_h, p_at_h, h_at_p = near(2, 2), near(3, 3), near(2, 3), near(3, 2)
+    return {
+        "scenes_with_oracle": int(m.sum()),
+        "both_on_their_labels": int((own_p & own_h).sum()),
+        "swapped": int((p_at_h & h_at_p).sum()),
+        "pull_on_hold_label_only": int((p_at_h & ~own_p & ~h_at_p).sum()),
+        "hold_on_pull_label_only": int((h_at_p & ~own_h & ~p_at_h).sum()),
+    }
 
 
 TRACE_BINS = ((0, 20), (20, 40), (40, 10**6))
@@ -82,6 +100,8 @@ def main():
     ap.add_argument("--arch", choices=["auto"] + sorted(hulk.ARCHS), default="auto",
                     help="auto: each model's, by its number of convolutions")
     ap.add_argument("--by-kind", action="store_true", help="also split each set by kind of state")
+    ap.add_argument("--roles", action="store_true",
+                    help="also count pull and hold trading places (on the other's label)")
     ap.add_argument("--by-trace", action="store_true",
                     help="also the pull grasp rate by how far along the cable the crossing is")
     args = ap.parse_args()
@@ -105,6 +125,8 @@ def main():
         for d, (r, xs, p, h) in sets:
             res[d] = hulk.evaluate(net, xs, p, h, r)[0]
         res["all"], pred = hulk.evaluate(net, x, pts, ho, rows)
+        if args.roles:
+            res["roles"] = roles(pred, pts, ho)
         if args.by_trace:
             res["pull_grasp_by_trace"] = by_trace(rows, pred, ho.numpy())
         out[path] = res
