@@ -145,7 +145,8 @@ const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 /// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
 /// and the Eq. 4 reference comparison's balanced accuracy (see [`reference_figures`]).
 /// Seed 900 (the pairwise head of 2026-12-17): 90.7 % and 91.2 %; here (16 states of seed
-/// 977) 186/228 = 0.82 and 0.83 (the model before it, 88.4 % / 89.1 %: 0.84 and 0.83).
+/// 977, the world before session 17's fix) 186/228 = 0.82 and 0.83 (the model before it,
+/// 88.4 % / 89.1 %: 0.84 and 0.83); in today's world (17 states) 222/240 = 0.93 and 0.75.
 const SPIDERMAN_PAIR_ACCURACY: f64 = 0.90;
 const SPIDERMAN_REFERENCE_BALANCED: f64 = 0.91;
 /// |Δdensity| at or below which a pair has no order (models/train/spiderman_eval.py).
