@@ -6,14 +6,16 @@
 Each model's figures are `hulk.evaluate`'s (the runtime's decode; the card's columns),
 per dataset and on all of them. With two models it also counts, scene by scene, which
 one put pull and hold closer to the label: on a few dozen scenes a paired count says
-more than two medians. `--by-kind` adds each set's rows split by the kind of state:
-the generated knot (step 0), right after the Reidemeister move (step 0 of a
-`--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1). `--roles`
+more than two medians, and the exact sign test on those counts says how much
+(models/README.md, "When a HULK ships"). `--by-kind` adds each set's rows split by the
+kind of state: the generated knot (step 0), right after the Reidemeister move (step 0
+of a `--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1). `--roles`
 counts how often pull and hold trade places: both on their own labels, swapped, or one
 on the other's label while its own is further than 8 px.
 """
 import argparse
 import json
+import math
 
 import numpy as np
 import torch
@@ -60,6 +62,15 @@ def roles(pred, pts, has_oracle, within=8.0):
         "pull_on_hold_label_only": int((p_at_h & ~own_p & ~h_at_p).sum()),
         "hold_on_pull_label_only": int((h_at_p & ~own_h & ~p_at_h).sum()),
     }
+
+
+def sign_test_p(first, second):
+    """Exact two-sided sign test on the paired counts (ties left out): under "no
+    difference" each state is a fair coin for which model is nearer its label."""
+    n, k = first + second, max(first, second)
+    if n == 0:
+        return 1.0
+    return min(1.0, 2 * sum(math.comb(n, i) for i in range(k, n + 1)) / 2**n)
 
 
 TRACE_BINS = ((0, 20), (20, 40), (40, 10**6))
@@ -140,6 +151,9 @@ def main():
             "hold_first_closer": int((ha < hb).sum()),
             "hold_second_closer": int((hb < ha).sum()),
         }
+        for j in ("pull", "hold"):
+            c = out["paired"]
+            c[f"{j}_sign_test_p"] = sign_test_p(c[f"{j}_first_closer"], c[f"{j}_second_closer"])
     print(json.dumps(out, indent=1))
 
 

@@ -71,6 +71,11 @@ fn shipped_models_load_in_tract_and_agree_with_onnxruntime() {
     );
 }
 
+/// The share of errors (px) at most 8 px.
+fn within_8px(errors: &[f64]) -> f64 {
+    errors.iter().filter(|d| **d <= 8.0).count() as f64 / errors.len().max(1) as f64
+}
+
 fn median(mut v: Vec<f64>) -> f64 {
     assert!(!v.is_empty());
     v.sort_by(f64::total_cmp);
@@ -126,27 +131,30 @@ fn heldout_states(want: usize) -> Vec<State> {
 }
 
 /// Held-out figures the cards report (models/README.md), with the margin a sample of a
-/// few scenes needs (pull/hold errors are broad, hence + 10 px on their medians).
-/// Raising a card's figure here means the model got worse.
+/// few scenes needs. Raising a card's figure here means the model got worse.
 ///
-/// HULK's endpoint errors are bimodal (right, ~1–3 px, or on the wrong end/strand), so the
-/// test checks the rate within 8 px, robust on a few scenes, rather than the median. The
-/// card's figures (seed 900 regenerated with BRUCE's clear run, the HULK of session 23
-/// trained with four more generated sets, models/README.md) are 91 % within 8 px, pull
-/// 6.2 px, hold 27.6 px (the HULK before it: 92 %, 11.6 px, 27.3 px on the same set; over
-/// 793 held-out states, 565 of them the loop's own, pull 7.3 / hold 15.7 px against
-/// 7.4 / 22.9). Here (17 states of seed 977) it measured 100 %, 0.5 px, pull 4.5 px,
-/// hold 4.7 px (the HULK before it: 5.5 / 6.3 px).
-const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.91;
-const HULK_PULL_MEDIAN_PX: f64 = 6.2;
-const HULK_HOLD_MEDIAN_PX: f64 = 27.6;
+/// HULK's errors are bimodal (right, ~1–5 px, or on another strand, 20–60 px), so the
+/// test checks each point's rate within 8 px, robust on a few scenes, rather than the
+/// median: with about half the pulls and holds within 8 px, the median of a dozen jumps
+/// between those groups (two HULKs within a point of each other over 204 held-out states
+/// measured pull 4.5 and 27.4 px on this test's first 17). The card's figures (seed 900
+/// regenerated with BRUCE's clear run; the HULK of session 25, trained with six more
+/// generated sets than session 22's) are endpoints 92 %, pull 51 %, hold 49 % within
+/// 8 px (medians 0.6 / 6.4 / 10.2 px; over 793 held-out states, 565 of them the loop's
+/// own, pull 6.4 / hold 16.5 px). Here (33 states of seed 977, 28 with a move) it measured
+/// endpoints 97 %, pull 64 % (5.2 px), hold 57 % (6.4 px); the HULK before it 98 / 64 / 54 %;
+/// session 8's HULK, trained on BRUCE's older labels, fails (hold 18 % against 25 %).
+const HULK_ENDPOINT_WITHIN_8PX: f64 = 0.92;
+const HULK_PULL_WITHIN_8PX: f64 = 0.51;
+const HULK_HOLD_WITHIN_8PX: f64 = 0.49;
 const LOKI_ANGLE_MEDIAN_DEG: f64 = 3.5;
 const LOKI_CENTRELINE_MEDIAN_PX: f64 = 0.45;
 /// SPiDERMan's card: pair accuracy on pairs whose densities differ by more than the tie,
 /// and the Eq. 4 reference comparison's balanced accuracy (see [`reference_figures`]).
 /// Seed 900 (the pairwise head of 2026-12-17): 90.7 % and 91.2 %; here (16 states of seed
 /// 977, the world before session 17's fix) 186/228 = 0.82 and 0.83 (the model before it,
-/// 88.4 % / 89.1 %: 0.84 and 0.83); in today's world (17 states) 222/240 = 0.93 and 0.75.
+/// 88.4 % / 89.1 %: 0.84 and 0.83); in today's world (17 states) 222/240 = 0.93 and 0.75;
+/// on 33 states (since session 25) 888/942 = 0.94 and 0.80.
 const SPIDERMAN_PAIR_ACCURACY: f64 = 0.90;
 const SPIDERMAN_REFERENCE_BALANCED: f64 = 0.91;
 /// |Δdensity| at or below which a pair has no order (models/train/spiderman_eval.py).
@@ -154,7 +162,7 @@ const SPIDERMAN_TIE: f64 = 0.05;
 
 #[test]
 fn shipped_models_meet_their_cards_on_held_out_scenes() {
-    let states = heldout_states(16);
+    let states = heldout_states(32);
     let cfg = config();
     let mut p = LearnedPerception::load(&cfg).unwrap();
     let mut density = load_density_model(&cfg).unwrap();
@@ -209,27 +217,32 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
     }
     let acc = right as f64 / pairs.max(1) as f64;
     let (r_unt, r_bal, r_below, r_above) = reference_figures(density.as_mut(), &states, &keys);
-    let (e, pu, ho) = (median(ends.clone()), median(pulls), median(holds));
+    let (w_end, w_pull, w_hold) = (within_8px(&ends), within_8px(&pulls), within_8px(&holds));
+    let (e, pu, ho) = (median(ends), median(pulls.clone()), median(holds));
     let (a, l) = (median(angles), median(lines));
-    let within = ends.iter().filter(|d| **d <= 8.0).count() as f64 / ends.len() as f64;
+    // A rate over n scenes spreads by about 0.5 / sqrt(n) (binomial, p near 1/2): allow
+    // 2.5 of those, so a HULK that meets its card fails about once in 160 runs.
+    let margin = 2.5 * 0.5 / (pulls.len().max(1) as f64).sqrt();
     eprintln!(
-        "held-out ({} states): HULK endpoints {e:.1} px ({within:.2} within 8 px), pull {pu:.1} px, hold {ho:.1} px; \
+        "held-out ({} states, {} with a move): HULK endpoints {e:.1} px ({w_end:.2} within 8 px), \
+         pull {pu:.1} px ({w_pull:.2}), hold {ho:.1} px ({w_hold:.2}; margin {margin:.2}); \
          LOKI angle {a:.1}°, centre line {l:.2} px; SPiDERMan {right}/{pairs} = {acc:.2}, \
          Eq. 4 reference: {r_unt:.2} agree with untangled, balanced {r_bal:.2} ({r_below} states below \
          I_ref's density, {r_above} above)",
-        states.len()
+        states.len(),
+        pulls.len()
     );
     assert!(
-        within >= HULK_ENDPOINT_WITHIN_8PX - 0.25,
-        "HULK endpoints within 8 px: {within:.2} (median {e:.1} px)"
+        w_end >= HULK_ENDPOINT_WITHIN_8PX - 0.25,
+        "HULK endpoints within 8 px: {w_end:.2} (median {e:.1} px)"
     );
     assert!(
-        pu <= HULK_PULL_MEDIAN_PX * 1.5 + 10.0,
-        "HULK pull {pu:.1} px"
+        w_pull >= HULK_PULL_WITHIN_8PX - margin,
+        "HULK pull within 8 px: {w_pull:.2} (median {pu:.1} px)"
     );
     assert!(
-        ho <= HULK_HOLD_MEDIAN_PX * 1.5 + 10.0,
-        "HULK hold {ho:.1} px"
+        w_hold >= HULK_HOLD_WITHIN_8PX - margin,
+        "HULK hold within 8 px: {w_hold:.2} (median {ho:.1} px)"
     );
     assert!(a <= LOKI_ANGLE_MEDIAN_DEG * 1.5 + 3.0, "LOKI angle {a:.1}°");
     assert!(
