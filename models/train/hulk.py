@@ -503,6 +503,16 @@ def segment_dist(poly, p):
     return np.linalg.norm(q - p, axis=1)
 
 
+def spatial_ce(logits, tg):
+    """Cross-entropy of softmax over each map's cells against the target normalised to
+    sum 1 (B x K x H x W), averaged over maps: the loss falls only when the labelled peak
+    outranks every other one."""
+    lp = F.log_softmax(logits.flatten(2), dim=2)
+    q = tg.flatten(2)
+    q = q / q.sum(2, keepdim=True).clamp_min(1e-6)
+    return -(q * lp).sum(2).mean()
+
+
 def load_cache(spec):
     """`PATH[:N]`: an .npz of pooled scenes written by `cache.py` (x: N x 3 x 120 x 160
     uint8 = round(255 * pool_u8), pts, has_oracle), its first N rows if N is given (the
@@ -538,6 +548,10 @@ def main():
     ap.add_argument("--ckpt", help="save the weights here after every epoch")
     ap.add_argument("--lr", type=float, default=2e-3, help="one-cycle peak learning rate")
     ap.add_argument("--eval-every", type=int, default=0, help="held-out figures every N epochs")
+    ap.add_argument("--ce", type=float, default=0.0,
+                    help="weight of a spatial cross-entropy on the pull and hold maps (softmax"
+                    " over the cells against the normalised target): it ranks the map's peaks,"
+                    " which the per-cell loss does not")
     ap.add_argument("--aux", type=float, default=0.0,
                     help="weight of the auxiliary targets (cable, traced stretch, crossings;"
                     " training only, needs --cache files with them)")
@@ -594,6 +608,8 @@ def main():
             # Positive cells are rare: weight them up so the peak is learned.
             w = mask * (1.0 + 20.0 * tg)
             loss = (F.binary_cross_entropy_with_logits(logits, tg, reduction="none") * w).mean()
+            if args.ce > 0 and has_o[idx].any():
+                loss = loss + args.ce * spatial_ce(logits[has_o[idx], 2:], tg[has_o[idx], 2:])
             if args.aux > 0:
                 am = torch.ones(len(idx), AUX, 1, 1)
                 am[~has_o[idx], 1] = 0.0
