@@ -6,7 +6,8 @@
 Each model's figures are `hulk.evaluate`'s (the runtime's decode; the card's columns),
 per dataset and on all of them. With two models it also counts, scene by scene, which
 one put pull and hold closer to the label: on a few dozen scenes a paired count says
-more than two medians, and the exact sign test on those counts says how much
+more than two medians, and the exact sign test on those counts says how much; so does
+the exact McNemar test on the states one has within 8 px and the other not
 (models/README.md, "When a HULK ships"). `--by-kind` adds each set's rows split by the
 kind of state: the generated knot (step 0), right after the Reidemeister move (step 0
 of a `--reidemeister` set) and after 1-3 oracle Node Deletions (steps >= 1). `--roles`
@@ -151,9 +152,15 @@ def main():
             "hold_first_closer": int((ha < hb).sum()),
             "hold_second_closer": int((hb < ha).sum()),
         }
-        for j in ("pull", "hold"):
-            c = out["paired"]
+        c = out["paired"]
+        for j, ea, eb in (("pull", pa, pb), ("hold", ha, hb)):
             c[f"{j}_sign_test_p"] = sign_test_p(c[f"{j}_first_closer"], c[f"{j}_second_closer"])
+            # The issue's target is a median within 8 px, i.e. a share within 8 px: the
+            # states one model has within 8 px and the other not (exact McNemar).
+            only_a, only_b = int(((ea <= 8) & (eb > 8)).sum()), int(((eb <= 8) & (ea > 8)).sum())
+            c[f"{j}_within_8px_first_only"] = only_a
+            c[f"{j}_within_8px_second_only"] = only_b
+            c[f"{j}_within_8px_mcnemar_p"] = sign_test_p(only_a, only_b)
     print(json.dumps(out, indent=1))
 
 
