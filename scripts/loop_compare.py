@@ -19,8 +19,24 @@ import collections
 import glob
 import json
 import math
+import sys
 
+from mcap.exceptions import McapError
 from mcap.reader import make_reader
+
+
+def read_verdict(path):
+    """The trial's /sim/verdict message, or None (with a warning naming the file) when
+    the log has none or cannot be read, e.g. a trial still being written."""
+    try:
+        with open(path, "rb") as fh:
+            for _, _, msg in make_reader(fh).iter_messages(topics=["/sim/verdict"]):
+                return json.loads(msg.data)
+    except (McapError, OSError, ValueError) as e:
+        print(f"warning: {path}: unreadable, left out ({type(e).__name__}: {e})", file=sys.stderr)
+        return None
+    print(f"warning: {path}: no /sim/verdict (trial unfinished?), left out", file=sys.stderr)
+    return None
 
 
 def verdicts(dirs):
@@ -28,17 +44,17 @@ def verdicts(dirs):
     out = {}
     for d in dirs:
         for f in sorted(glob.glob(f"{d}/*.mcap")):
-            with open(f, "rb") as fh:
-                for _, _, msg in make_reader(fh).iter_messages(topics=["/sim/verdict"]):
-                    v = json.loads(msg.data)
-                    spec, verdict = v["spec"], v["verdict"]
-                    key = (spec["tier"], spec["seed"], spec["policy"])
-                    if key in out:
-                        raise SystemExit(f"{f}: trial {key} appears twice in one run")
-                    if verdict["void"]:
-                        out[key] = "void"
-                    else:
-                        out[key] = "ok" if verdict["success"] else verdict["failure"]
+            v = read_verdict(f)
+            if v is None:
+                continue
+            spec, verdict = v["spec"], v["verdict"]
+            key = (spec["tier"], spec["seed"], spec["policy"])
+            if key in out:
+                raise SystemExit(f"{f}: trial {key} appears twice in one run")
+            if verdict["void"]:
+                out[key] = "void"
+            else:
+                out[key] = "ok" if verdict["success"] else verdict["failure"]
     return out
 
 
