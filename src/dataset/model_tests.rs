@@ -221,7 +221,8 @@ fn shipped_models_meet_their_cards_on_held_out_scenes() {
     let (e, pu, ho) = (median(ends), median(pulls.clone()), median(holds));
     let (a, l) = (median(angles), median(lines));
     // A rate over n scenes spreads by about 0.5 / sqrt(n) (binomial, p near 1/2): allow
-    // 2.5 of those, so a HULK that meets its card fails about once in 160 runs.
+    // 2.5 of those, so a HULK whose true rate is its card's fails on about one draw of
+    // held-out states in 160 (the draw is fixed by HELDOUT_SEED: the test is deterministic).
     let margin = 2.5 * 0.5 / (pulls.len().max(1) as f64).sqrt();
     eprintln!(
         "held-out ({} states, {} with a move): HULK endpoints {e:.1} px ({w_end:.2} within 8 px), \
